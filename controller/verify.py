@@ -1,0 +1,81 @@
+"""Symbolic and numeric verification of the IDA-PBC design (not used at FMU runtime).
+
+* :func:`matching_conditions` checks (2.22a-c) symbolically with sympy, using the design's
+  numbers for M, Md, Vd, J2 = 0 and R2 = G Kv G^T.
+* :func:`u_ida_general` evaluates the general law (2.20) to compare with the closed form (4.15).
+* :func:`phi_theta_general` evaluates ``[I_m 0](phi1 - phi2)`` of Proposition 3.2 (3.27) and
+  the unmatched part ``[0 I_r](phi1 - phi2)`` of condition (3.25) for given R, dM, B.
+"""
+import numpy as np
+import sympy as sp
+
+G = np.array([-1.0, 1.0])
+G_PERP = np.array([1.0, 1.0])
+#: Momentum transformation of Lemma 3.1, ``T = [(G^T G)^-1 G^T ; G_perp]`` (3.16).
+T = np.vstack([G / (G @ G), G_PERP])
+
+
+def _matrices(design):
+    M = np.diag([design.I1, design.I2])
+    Md = np.array(design.Md)
+    return M, Md
+
+
+def matching_conditions(design):
+    """Simplified left-hand sides of (2.22a), (2.22b), (2.22c) as sympy expressions.
+
+    All three are identically zero for a valid design; (2.22b) is checked with the design's
+    floating-point numbers, so a residual of rounding size (``nsimplify``-free) is returned.
+    """
+    q1, q2, p1, p2 = sp.symbols("q1 q2 p1 p2", real=True)
+    q, p = sp.Matrix([q1, q2]), sp.Matrix([p1, p2])
+    Gs, Gp = sp.Matrix([-1, 1]), sp.Matrix([[1, 1]])
+    M = sp.diag(design.I1, design.I2)
+    Md = sp.Matrix(design.Md)
+    b_g = design.bg
+    V = b_g * (sp.cos(q1) + 1)
+    beta = q2 + design.gamma2 * q1
+    Vd = design.a * sp.cos(q1) + sp.Rational(1, 2) * design.K1 * beta ** 2
+    J2 = sp.zeros(2, 2)
+    R2 = Gs * design.Kv * Gs.T
+    grad = lambda f: sp.Matrix([sp.diff(f, v) for v in q])
+    kin = (p.T * M.inv() * p)[0]
+    kin_d = (p.T * Md.inv() * p)[0]
+    c_a = Gp * (grad(kin) - Md * M.inv() * grad(kin_d) + 2 * J2 * Md.inv() * p)
+    c_b = Gp * (grad(V) - Md * M.inv() * grad(Vd))
+    J20_minus_R2 = J2 - R2
+    c_c = Gp * J20_minus_R2 * Md.inv() * p
+    return [sp.simplify(sp.expand(c[0])) for c in (c_a, c_b, c_c)]
+
+
+def u_ida_general(design, q1, q2, p1, p2):
+    """IDA-PBC law from the general formula (2.20) with J2 = 0, R2 = G Kv G^T [N.m]."""
+    M, Md = _matrices(design)
+    p = np.array([p1, p2])
+    dH_dq = np.array([-design.bg * np.sin(q1), 0.0])
+    dHd_dq = np.array(design.dVd_dq(q1, q2))
+    dHd_dp = np.linalg.solve(Md, p)
+    R2 = design.Kv * np.outer(G, G)
+    w = dH_dq - Md @ np.linalg.solve(M, dHd_dq) - R2 @ dHd_dp
+    return float(G @ w / (G @ G))
+
+
+def phi_theta_general(design, q1, q2, p1, p2, r1=0.0, r2=0.0, dM=(0.0, 0.0, 0.0), B=0.0):
+    """``(matched, unmatched)`` parts of ``phi1 - phi2`` in Proposition 3.2 (3.25, 3.27).
+
+    ``matched = [I_m 0](phi1 - phi2) = Phi theta`` is what the adaptive term must cancel;
+    ``unmatched = [0 I_r](phi1 - phi2)`` must vanish for the proposition to apply.
+    T is constant for the IWIP, so ``dTp/dq = 0`` and ``E = 0``.
+    """
+    M, Md = _matrices(design)
+    dMm = np.array([[dM[0], dM[1]], [dM[1], dM[2]]])
+    R = np.array([[r1 + r2, -r2], [-r2, r2]])
+    p = np.array([p1, p2])
+    dHd_dq = np.array(design.dVd_dq(q1, q2))
+    dH_dp = np.linalg.solve(M, p)
+    dHD_dp = dMm @ p
+    dHD_dq = np.array([-B * np.sin(q1), 0.0])
+    phi1 = T @ Md @ dMm @ dHd_dq
+    phi2 = T @ R @ (dH_dp + dHD_dp) + T @ dHD_dq
+    diff = phi1 - phi2
+    return float(diff[0]), float(diff[1])

@@ -1,0 +1,56 @@
+"""Build the IWIPPlant and AdaptiveIDAPBC FMUs with pythonfmu (FMI 2.0 co-simulation)."""
+from pathlib import Path
+import contextlib
+import io
+
+import controller
+import fmu_src
+import plant_model
+
+SRC = Path(fmu_src.__file__).resolve().parent
+SCRIPTS = {"IWIPPlant": SRC / "iwip_plant.py", "AdaptiveIDAPBC": SRC / "adaptive_idapbc.py"}
+DEFAULT_DIR = Path("dist") / "fmu"
+
+
+def project_files():
+    """Files bundled into both FMUs: the shared slave helpers and the model packages."""
+    return [SRC / "fmu_common.py", Path(plant_model.__file__).resolve().parent,
+            Path(controller.__file__).resolve().parent]
+
+
+def fmu_paths(out_dir=DEFAULT_DIR):
+    """``{name: path}`` of the FMUs in ``out_dir``."""
+    return {name: Path(out_dir) / f"{name}.fmu" for name in SCRIPTS}
+
+
+def build_fmus(out_dir=DEFAULT_DIR, names=None):
+    """Build the FMUs into ``out_dir``; returns ``{name: path}``.
+
+    Built with ``needsExecutionTool=false`` (``--no-external-tool``) and with FMU-state
+    support declared, so importers that refuse execution tools accept them.
+    """
+    from pythonfmu.builder import FmuBuilder
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    built = {}
+    for name in names or SCRIPTS:
+        with contextlib.redirect_stdout(io.StringIO()):
+            path = FmuBuilder.build_FMU(SCRIPTS[name], dest=out_dir,
+                                        project_files=project_files(),
+                                        needsExecutionTool=False)
+        built[name] = Path(path)
+    return built
+
+
+def ensure_fmus(out_dir=DEFAULT_DIR):
+    """Build the FMUs that are missing or older than their sources; returns ``{name: path}``."""
+    paths = fmu_paths(out_dir)
+    sources = [p for p in SRC.glob("*.py")]
+    for d in project_files()[1:]:
+        sources += list(d.glob("*.py"))
+    newest = max(p.stat().st_mtime for p in sources)
+    stale = [n for n, p in paths.items() if not p.exists() or p.stat().st_mtime < newest]
+    if stale:
+        paths.update(build_fmus(out_dir, stale))
+    return paths

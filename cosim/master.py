@@ -1,0 +1,314 @@
+"""A fixed-step co-simulation master for FMI 2.0 co-simulation FMUs, built on fmpy.
+
+Components are connected by variable name (``"plant.q1" -> "controller.q1"``). At every
+communication point ``t_k``:
+
+* Gauss-Seidel (default): connections are resolved in the order given; each reads its source
+  output *now*, so a direct-feedthrough controller placed after the plant's outputs gives an
+  exact zero-order-hold controller with no delay (design.md section 7).
+* Jacobi: every source output is read first, then all inputs are set, so a direct-feedthrough
+  output lags one step.
+
+Then every component steps from ``t_k`` to ``t_k + h``. Every output of every component is
+recorded at ``t_0 .. t_N``. fmpy loads, instantiates and configures the FMUs
+(``read_model_description``, ``extract``, ``FMU2Slave``, ``apply_start_values``); the step
+loop calls the FMI functions through fmpy's ctypes bindings with preallocated buffers.
+"""
+from ctypes import c_double, c_uint
+from dataclasses import dataclass, field
+from pathlib import Path
+import math
+import shutil
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.simulation import apply_start_values
+
+GAUSS_SEIDEL, JACOBI = "gauss-seidel", "jacobi"
+_OK_OR_WARNING = 1
+
+
+class MasterError(RuntimeError):
+    """A co-simulation that cannot run or that an FMU stopped; the message says why."""
+
+
+@dataclass
+class RunResult:
+    """Recorded outputs: ``outputs[component]`` is a structured array with a ``time`` field."""
+
+    outputs: dict
+    status: str = "ok"
+    message: str = ""
+    steps: int = 0
+
+    def merged(self):
+        """One structured array with ``time`` and all outputs (clashing names get a prefix)."""
+        seen, columns = {}, [("time", None, "time")]
+        for comp, arr in self.outputs.items():
+            for name in arr.dtype.names[1:]:
+                seen[name] = seen.get(name, 0) + 1
+        for comp, arr in self.outputs.items():
+            for name in arr.dtype.names[1:]:
+                label = name if seen[name] == 1 else f"{comp}.{name}"
+                columns.append((label, comp, name))
+        first = next(iter(self.outputs.values()))
+        out = np.zeros(len(first), dtype=[(label, float) for label, _, _ in columns])
+        out["time"] = first["time"]
+        for label, comp, name in columns[1:]:
+            out[label] = self.outputs[comp][name]
+        return out
+
+
+_UNZIPPED = {}
+
+
+def load_fmu(path):
+    """``(model_description, unzip_dir)`` of an FMU file, extracted once per file version."""
+    path = Path(path)
+    if not path.is_file():
+        raise MasterError(f"FMU file not found: {path}")
+    key = (str(path.resolve()), path.stat().st_mtime_ns)
+    if key not in _UNZIPPED:
+        try:
+            md = read_model_description(str(path))
+            unzipdir = extract(str(path))
+        except Exception as err:  # fmpy raises several types for a corrupt archive
+            raise MasterError(f"cannot read FMU {path}: {err}") from None
+        if md.coSimulation is None:
+            raise MasterError(f"FMU {path} does not support co-simulation")
+        _UNZIPPED[key] = (md, unzipdir)
+    return _UNZIPPED[key]
+
+
+class _Component:
+    """One instantiated FMU with preallocated buffers for its outputs."""
+
+    def __init__(self, name, path, logger=None):
+        self.name = name
+        self.md, unzipdir = load_fmu(path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.outputs = [v for v in self.md.modelVariables
+                        if v.causality == "output" and v.type == "Real"]
+        self.out_index = {v.name: i for i, v in enumerate(self.outputs)}
+        self.out_vr = (c_uint * len(self.outputs))(*[v.valueReference for v in self.outputs])
+        self.out_buf = (c_double * len(self.outputs))()
+        self.out_view = np.ctypeslib.as_array(self.out_buf)
+        self.messages = []
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=name)
+        self.fmu.instantiate(callbacks=None, loggingOn=False)
+        self._get = self.fmu._functions["fmi2GetReal"]
+        self._set = self.fmu._functions["fmi2SetReal"]
+        self._step = self.fmu._functions["fmi2DoStep"]
+        self._c = self.fmu.component
+        self.fresh = False
+
+    def read(self):
+        """Read every Real output into ``out_buf`` (once until the next input change)."""
+        if not self.fresh:
+            status = self._get(self._c, self.out_vr, len(self.outputs), self.out_buf)
+            if status > _OK_OR_WARNING:
+                raise MasterError(f"{self.name}: fmi2GetReal failed with status {status}")
+            self.fresh = True
+        return self.out_buf
+
+    def do_step(self, t, h):
+        status = self._step(self._c, t, h, 1)
+        if status > _OK_OR_WARNING:
+            raise MasterError(f"{self.name}: fmi2DoStep at t = {t:.6g} s failed "
+                              f"with status {status}")
+        self.fresh = False
+
+    def free(self):
+        try:
+            self.fmu.terminate()
+        except Exception:
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:
+            pass
+
+
+class _Link:
+    """All connections into one destination component, set with one fmi2SetReal."""
+
+    def __init__(self, dst, sources, dst_vrs):
+        self.dst = dst
+        self.sources = sources                     # [(component, output index)]
+        self.n = len(dst_vrs)
+        self.vr = (c_uint * self.n)(*dst_vrs)
+        self.buf = (c_double * self.n)()
+
+    def gather(self):
+        buf = self.buf
+        for i, (src, j) in enumerate(self.sources):
+            buf[i] = src.read()[j]
+
+    def apply(self):
+        status = self.dst._set(self.dst._c, self.vr, self.n, self.buf)
+        if status > _OK_OR_WARNING:
+            raise MasterError(f"{self.dst.name}: fmi2SetReal failed with status {status}")
+        self.dst.fresh = False
+
+
+def _split(ref):
+    comp, _, var = ref.partition(".")
+    if not var:
+        raise MasterError(f"connection end {ref!r} must be 'component.variable'")
+    return comp, var
+
+
+@dataclass
+class CoSimulation:
+    """A set of FMUs, their connections and parameters.
+
+    Parameters
+    ----------
+    fmus : dict
+        ``{component_name: path_to_fmu}``.
+    connections : list of (str, str)
+        ``("plant.q1", "controller.q1")`` pairs, source output to destination input, in
+        Gauss-Seidel resolution order.
+    parameters : dict
+        ``{component_name: {variable_name: value}}``, applied by name with fmpy's
+        ``apply_start_values`` (the right setter per type); unknown names are an error.
+    order : str
+        ``"gauss-seidel"`` (default) or ``"jacobi"``.
+    """
+
+    fmus: dict
+    connections: list
+    parameters: dict = field(default_factory=dict)
+    order: str = GAUSS_SEIDEL
+
+    def run(self, stop, step, start=0.0, progress=None, stop_when=None):
+        """Co-simulate from ``start`` to ``stop`` [s] with communication step ``step`` [s].
+
+        ``progress(k, n)`` is called about a hundred times; ``stop_when(outputs)`` with the
+        merged-name dict of the latest outputs ends the run early when it returns a reason.
+        An FMU error ends the run: the returned result keeps what was computed and has
+        ``status = "error"`` and the message.
+        """
+        if self.order not in (GAUSS_SEIDEL, JACOBI):
+            raise MasterError(f"unknown master order {self.order!r} "
+                              f"(use {GAUSS_SEIDEL} or {JACOBI})")
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise MasterError(f"communication step {step!r} must be > 0")
+        if not (math.isfinite(stop) and stop >= start + step * (1 - 1e-9)):
+            raise MasterError(f"stop time {stop!r} must be at least one step ({step} s) "
+                              f"after the start time {start!r}")
+        n = int(round((stop - start) / step))
+        if abs(start + n * step - stop) > 1e-9 * max(1.0, abs(stop)):
+            raise MasterError(f"stop time {stop} is not a whole number of steps of {step} s")
+        comps = {}
+        try:
+            for name, path in self.fmus.items():
+                comps[name] = _Component(name, path)
+            links = self._links(comps)
+            self._initialize(comps, links, start, stop)
+            return self._loop(comps, links, start, step, n, progress, stop_when)
+        finally:
+            for c in comps.values():
+                c.free()
+
+    # -- setup ---------------------------------------------------------------------------
+    def _links(self, comps):
+        grouped = {}
+        for src_ref, dst_ref in self.connections:
+            (s, sv), (d, dv) = _split(src_ref), _split(dst_ref)
+            for c, v, kind in ((s, sv, "output"), (d, dv, "input")):
+                if c not in comps:
+                    raise MasterError(f"connection names unknown component {c!r}")
+                var = comps[c].vars.get(v)
+                if var is None or var.causality != kind:
+                    raise MasterError(f"{c}.{v} is not an {kind} of {c}")
+            grouped.setdefault(d, []).append((comps[s], comps[s].out_index[sv],
+                                              comps[d].vars[dv].valueReference))
+        return [_Link(comps[d], [(s, j) for s, j, _ in conns], [vr for _, _, vr in conns])
+                for d, conns in grouped.items()]
+
+    def _initialize(self, comps, links, start, stop):
+        for name in self.parameters:
+            if name not in comps:
+                raise MasterError(f"parameters given for unknown component {name!r}")
+        for name, c in comps.items():
+            c.fmu.setupExperiment(startTime=start, stopTime=stop)
+            values = dict(self.parameters.get(name, {}))
+            for var in values:
+                v = c.vars.get(var)
+                if v is None or v.causality not in ("parameter", "input"):
+                    raise MasterError(f"{name} has no parameter {var!r}")
+            apply_start_values(c.fmu, c.md, values)
+            try:
+                c.fmu.enterInitializationMode()
+            except Exception as err:
+                raise MasterError(f"{name}: enterInitializationMode failed: {err}") from None
+        for link in links:          # consistent initial inputs, resolved in Gauss-Seidel order
+            link.gather()
+            link.apply()
+        for name, c in comps.items():
+            try:
+                c.fmu.exitInitializationMode()
+            except Exception:
+                raise MasterError(f"{name}: initialization refused (fmi2Error) - check its "
+                                  "parameters; the FMU log says which one") from None
+            c.fresh = False
+
+    # -- time loop -------------------------------------------------------------------------
+    def _loop(self, comps, links, start, step, n, progress, stop_when):
+        records = {name: np.empty((n + 1, len(c.outputs))) for name, c in comps.items()}
+        times = np.empty(n + 1)
+        comp_list = list(comps.items())
+        jacobi = self.order == JACOBI
+        report = max(1, n // 100)
+        status, message, k = "ok", "", 0
+        try:
+            for k in range(n + 1):
+                t = start + k * step
+                if jacobi:
+                    for c in comps.values():
+                        c.read()
+                    for link in links:
+                        link.gather()
+                    for name, c in comp_list:
+                        records[name][k] = c.out_view
+                    for link in links:
+                        link.apply()
+                else:
+                    for link in links:
+                        link.gather()
+                        link.apply()
+                    for name, c in comp_list:
+                        c.read()
+                        records[name][k] = c.out_view
+                times[k] = t
+                if stop_when is not None:
+                    reason = stop_when({v.name: records[name][k][i] for name, c in comp_list
+                                        for i, v in enumerate(c.outputs)})
+                    if reason:
+                        status, message = "stopped", str(reason)
+                        k += 1
+                        break
+                if k == n:
+                    k += 1
+                    break
+                for c in comps.values():
+                    c.do_step(t, step)
+                if progress is not None and k % report == 0:
+                    progress(k, n)
+        except MasterError as err:
+            status, message = "error", str(err)
+        if progress is not None:
+            progress(n, n)
+        outputs = {}
+        for name, c in comp_list:
+            dtype = [("time", float)] + [(v.name, float) for v in c.outputs]
+            arr = np.zeros(k, dtype=dtype)
+            arr["time"] = times[:k]
+            for i, v in enumerate(c.outputs):
+                arr[v.name] = records[name][:k, i]
+            outputs[name] = arr
+        return RunResult(outputs=outputs, status=status, message=message, steps=max(k - 1, 0))

@@ -1,0 +1,111 @@
+"""AdaptiveIDAPBC: standard and adaptive IDA-PBC for the IWIP as an FMI 2.0 slave.
+
+A thin adapter over :mod:`controller`. ``u = u_ida - Phi theta_hat`` with direct
+feedthrough: outputs reflect the inputs set just before they are read, so a Gauss-Seidel
+master gets an exact zero-order-hold controller. ``theta_hat`` is integrated over each step.
+"""
+from pythonfmu import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
+from fmu_common import Boolean, Integer, Slave
+from controller import AdaptiveIDAPBC as _Law, DesignError, Gains, IDAPBCDesign
+from plant_model import IWIPParameters, ParameterError, PHYSICAL_NAMES
+
+_PHYSICAL = {
+    "m": ("kg", "nominal pendulum mass"), "M": ("kg", "nominal wheel mass"),
+    "l": ("m", "nominal base to pendulum centre of mass"),
+    "L": ("m", "nominal base to wheel axis"),
+    "I_A": ("kg.m2", "nominal pendulum inertia about the base"),
+    "I_2": ("kg.m2", "nominal wheel inertia"), "g": ("m/s2", "gravity acceleration"),
+}
+_GAINS = {
+    "gamma1": ("N.m", "energy-shaping gain gamma1 (thesis 4.14)"),
+    "gamma2": ("1", "energy-shaping gain gamma2, beta = q2 + gamma2 q1"),
+    "Kp": ("N.m/rad", "energy-shaping gain Kp (thesis 4.14)"),
+    "Kv": ("N.m.s", "damping-injection gain Kv (thesis 2.26)"),
+    "K1": ("J/rad2", "shaped-potential gain K1, Vd = a cos q1 + K1/2 beta^2"),
+}
+_INPUTS = (("q1", "rad", "measured pendulum angle q1"),
+           ("q2", "rad", "measured absolute wheel angle q2"),
+           ("p1", "kg.m2/s", "measured momentum p1"),
+           ("p2", "kg.m2/s", "measured momentum p2"))
+_OUTPUTS = (("u", "N.m", "control torque u = u_ida + u_adapt"),
+            ("u_ida", "N.m", "standard IDA-PBC torque (thesis 4.15)"),
+            ("u_adapt", "N.m", "adaptive term -Phi theta_hat (thesis 3.2, 3.23)"),
+            ("theta_hat", "1", "parameter estimate theta_hat"),
+            ("Hd", "J", "closed-loop energy Hd(q, p)"),
+            ("yd", "1/s", "passive output yd = G^T Md^-1 p"))
+
+
+class AdaptiveIDAPBC(Slave):
+    """Adaptive IDA-PBC controller (thesis Propositions 3.1 and 3.2)."""
+
+    author = "adaptive-idapbc project"
+    description = ("IDA-PBC for the inertia wheel inverted pendulum with the adaptive term of "
+                   "Propositions 3.1/3.2: u = u_ida - Phi theta_hat, theta_hat' = K Phi yd")
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=1e-3)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        nominal, gains = IWIPParameters(), Gains()
+        for name in PHYSICAL_NAMES:
+            setattr(self, name, getattr(nominal, name))
+            self.parameter(name, *_PHYSICAL[name])
+        for name, (unit, text) in _GAINS.items():
+            setattr(self, name, getattr(gains, name))
+            self.parameter(name, unit, text)
+        self.adaptive = True
+        self.parameter("adaptive", None, "adaptation on (true) or standard IDA-PBC (false)",
+                       kind=Boolean)
+        self.phi = 0
+        self.parameter("phi", None, "regressor: 0 none, 1 sin(w t), 2 wheel friction "
+                       "qdot1 - qdot2, 3 inertia N1 (N2 sin q1 - N3 beta)", kind=Integer)
+        self.K, self.theta_hat_0, self.w = 1.0, 0.0, 1.0
+        self.parameter("K", "1", "adaptation gain K > 0 (thesis 3.4, 3.24)")
+        self.parameter("theta_hat_0", "1", "initial estimate theta_hat(0)")
+        self.parameter("w", "rad/s", "frequency of the sin(w t) regressor")
+        self.inputs = [0.0, 0.0, 0.0, 0.0]
+        self.time = 0.0
+        self._law = None
+        self._out = None
+        for i, (name, unit, text) in enumerate(_INPUTS):
+            self.real_input(name, unit, text, lambda i=i: self.inputs[i],
+                            lambda v, i=i: self._set_input(i, v))
+        for i, (name, unit, text) in enumerate(_OUTPUTS):
+            self.real_output(name, unit, text, lambda i=i: self._outputs()[i])
+
+    def _set_input(self, i, value):
+        self.inputs[i] = value
+        self._out = None
+
+    def _build(self):
+        nominal = IWIPParameters(**{n: float(getattr(self, n)) for n in PHYSICAL_NAMES})
+        nominal.validate()
+        design = IDAPBCDesign(nominal, Gains(**{n: float(getattr(self, n)) for n in _GAINS}))
+        return _Law(design, phi=int(self.phi), K=float(self.K),
+                    theta_hat_0=float(self.theta_hat_0), w=float(self.w),
+                    adaptive=bool(self.adaptive))
+
+    def _outputs(self):
+        if self._out is None:
+            law = self._law if self._law is not None else self._build()
+            self._out = law.outputs(self.time, *self.inputs)
+        return self._out
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.time = start_time
+
+    def exit_initialization_mode(self):
+        try:
+            self._law = self._build()
+        except (ParameterError, DesignError, ValueError) as err:
+            self.log(f"AdaptiveIDAPBC: {err}", Fmi2Status.error)
+            raise
+        self._out = None
+
+    def do_step(self, current_time, step_size):
+        self._law.advance(current_time, step_size, *self.inputs)
+        self.time = current_time + step_size
+        self._out = None
+        return True

@@ -1,0 +1,85 @@
+"""Helpers shared by the pythonfmu slaves: variables with units, unit definitions.
+
+Runs inside the FMUs (standard library and pythonfmu only).
+"""
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer
+from pythonfmu import Real as _Real
+
+#: SI base-unit exponents of every unit used by the FMUs (FMI 2.0 UnitDefinitions).
+UNITS = {
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "s": {"s": 1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "m/s2": {"m": 1, "s": -2},
+    "kg.m": {"kg": 1, "m": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
+    "1/(kg.m2)": {"kg": -1, "m": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "J/rad2": {"kg": 1, "m": 2, "s": -2, "rad": -2},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "1": {},
+}
+
+
+class Real(_Real):
+    """pythonfmu Real with a ``unit`` attribute."""
+
+    def __init__(self, name, unit=None, **kwargs):
+        super().__init__(name, **kwargs)
+        if unit is not None and unit not in UNITS:
+            raise ValueError(f"unit {unit!r} of {name} has no definition")
+        self.unit = unit
+
+    def to_xml(self):
+        node = super().to_xml()
+        if self.unit is not None:
+            node.find("Real").set("unit", self.unit)
+        return node
+
+
+class Slave(Fmi2Slave):
+    """Fmi2Slave that writes UnitDefinitions and offers one-line variable registration."""
+
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        used = sorted({v.unit for v in self.vars.values() if getattr(v, "unit", None)})
+        if used:
+            defs = Element("UnitDefinitions")
+            for name in used:
+                unit = SubElement(defs, "Unit", name=name)
+                SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+            children = list(root)
+            index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
+            root.insert(index, defs)
+        return root
+
+    def parameter(self, name, unit, description, kind=Real, **kwargs):
+        """Register a fixed parameter stored in the attribute of the same name."""
+        extra = {"unit": unit} if kind is Real else {}
+        self.register_variable(kind(name, causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed,
+                                    initial=Fmi2Initial.exact, description=description,
+                                    **extra, **kwargs))
+
+    def real_input(self, name, unit, description, getter, setter):
+        self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.input,
+                                    variability=Fmi2Variability.continuous,
+                                    description=description, getter=getter, setter=setter))
+
+    def real_output(self, name, unit, description, getter):
+        self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous,
+                                    initial=Fmi2Initial.exact, description=description,
+                                    getter=getter))
+
+
+__all__ = ["Boolean", "Integer", "Real", "Slave"]

@@ -1,0 +1,97 @@
+"""IWIPPlant: the inertia wheel inverted pendulum as an FMI 2.0 co-simulation slave.
+
+A thin adapter over :mod:`plant_model`: parameters of thesis Table 4.2 and chapter 4
+uncertainties, RK4 over each communication step with the input ``u`` held.
+"""
+from pythonfmu import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
+from fmu_common import Slave
+from plant_model import Integrator, IWIPParameters, ParameterError, energy, velocities
+from dataclasses import fields as _fields
+
+_DESCRIPTIONS = {
+    "m": ("kg", "pendulum mass"),
+    "M": ("kg", "wheel mass"),
+    "l": ("m", "pendulum base to pendulum centre of mass"),
+    "L": ("m", "pendulum base to wheel axis"),
+    "I_A": ("kg.m2", "pendulum moment of inertia about the base"),
+    "I_2": ("kg.m2", "wheel moment of inertia about its axis"),
+    "g": ("m/s2", "gravity acceleration"),
+    "r1": ("N.m.s/rad", "pendulum joint friction coefficient"),
+    "r2": ("N.m.s/rad", "wheel friction coefficient"),
+    "A": ("N.m", "amplitude of the input disturbance A sin(w t)"),
+    "w": ("rad/s", "frequency of the input disturbance A sin(w t)"),
+    "dM11": ("1/(kg.m2)", "inverse-inertia perturbation dM[1,1]: qdot = (M^-1 + dM) p"),
+    "dM12": ("1/(kg.m2)", "inverse-inertia perturbation dM[1,2] = dM[2,1]"),
+    "dM22": ("1/(kg.m2)", "inverse-inertia perturbation dM[2,2]"),
+    "B": ("J", "potential-energy perturbation dV = B (cos q1 + 1)"),
+}
+_STATE = (("q1", "rad", "pendulum angle from upright, q1 = theta1"),
+          ("q2", "rad", "absolute wheel angle, q2 = theta1 + theta2"),
+          ("p1", "kg.m2/s", "generalised momentum p1 (p = M qdot)"),
+          ("p2", "kg.m2/s", "generalised momentum p2 (p = M qdot)"))
+_INITIAL = {"q1": 0.2, "q2": 0.0, "p1": 0.0, "p2": 0.0}
+
+
+class IWIPPlant(Slave):
+    """Inertia wheel inverted pendulum in port-Hamiltonian form (design.md sections 2, 6)."""
+
+    author = "adaptive-idapbc project"
+    description = ("Inertia wheel inverted pendulum (port-Hamiltonian, thesis eq. 4.3) with "
+                   "friction, matched input disturbance and inertia/potential uncertainty")
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=1e-3)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        defaults = IWIPParameters()
+        for f in _fields(IWIPParameters):
+            setattr(self, f.name, getattr(defaults, f.name))
+            unit, text = _DESCRIPTIONS[f.name]
+            self.parameter(f.name, unit, text)
+        for name, unit, text in _STATE:
+            setattr(self, name + "_0", _INITIAL[name])
+            self.parameter(name + "_0", unit, "initial value of " + name)
+        self.u = 0.0
+        self.x = None            # state after initialisation; None means "initial values"
+        self._integrator = None
+        self._params = None
+        self.real_input("u", "N.m", "wheel motor torque",
+                        lambda: self.u, lambda v: setattr(self, "u", v))
+        for i, (name, unit, text) in enumerate(_STATE):
+            self.real_output(name, unit, text, lambda i=i: self._state()[i])
+        self.real_output("theta1", "rad", "pendulum angle from upright", lambda: self._state()[0])
+        self.real_output("theta2", "rad", "wheel angle relative to the pendulum",
+                         lambda: self._state()[1] - self._state()[0])
+        self.real_output("dq1", "rad/s", "pendulum angular velocity qdot1",
+                         lambda: velocities(self._state(), self._parameters())[0])
+        self.real_output("dq2", "rad/s", "absolute wheel angular velocity qdot2",
+                         lambda: velocities(self._state(), self._parameters())[1])
+        self.real_output("H", "J", "true total energy of the plant",
+                         lambda: energy(self._state(), self._parameters()))
+
+    def _parameters(self):
+        if self._params is not None:
+            return self._params
+        return IWIPParameters(**{f.name: float(getattr(self, f.name))
+                                 for f in _fields(IWIPParameters)})
+
+    def _state(self):
+        if self.x is not None:
+            return self.x
+        return (self.q1_0, self.q2_0, self.p1_0, self.p2_0)
+
+    def exit_initialization_mode(self):
+        try:
+            self._params = self._parameters().validate()
+        except ParameterError as err:
+            self._params = None
+            self.log(f"IWIPPlant: {err}", Fmi2Status.error)
+            raise
+        self._integrator = Integrator(self._params)
+        self.x = tuple(float(v) for v in (self.q1_0, self.q2_0, self.p1_0, self.p2_0))
+
+    def do_step(self, current_time, step_size):
+        self.x = self._integrator.step(current_time, self.x, self.u, step_size)
+        return True

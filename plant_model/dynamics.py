@@ -1,0 +1,117 @@
+"""Port-Hamiltonian IWIP dynamics (thesis 4.3 with the uncertainties of 3.14 and 4.17).
+
+State ``x = [q1, q2, p1, p2]``; input ``u`` [N.m] on the wheel motor, ``G = [-1, 1]^T``::
+
+    qdot = (M^-1 + dM) p
+    pdot = [(b g + B) sin q1, 0]^T - R qdot + G (u + A sin(w t))
+    R    = [[r1 + r2, -r2], [-r2, r2]]
+
+Callbacks follow python-control: ``f(t, x, u, params)``. Pure Python (math only).
+"""
+import math
+
+
+def velocities(x, params):
+    """Generalised velocities ``qdot = (M^-1 + dM) p`` [rad/s]."""
+    a = 1.0 / params.I1 + params.dM11
+    d = 1.0 / params.I_2 + params.dM22
+    c = params.dM12
+    return (a * x[2] + c * x[3], c * x[2] + d * x[3])
+
+
+def rhs(t, x, u, params):
+    """Time derivative ``[qdot1, qdot2, pdot1, pdot2]`` of the state (thesis 4.3, 3.14)."""
+    return _Coefficients(params).rhs(t, x, u)
+
+
+def energy(x, params):
+    """True total energy ``H_R = p^T (M^-1 + dM) p / 2 + (b g + B)(cos q1 + 1)`` [J]."""
+    v1, v2 = velocities(x, params)
+    kinetic = 0.5 * (x[2] * v1 + x[3] * v2)
+    return kinetic + (params.b * params.g + params.B) * (math.cos(x[0]) + 1.0)
+
+
+def step(t, x, u, h, params, max_substep=1e-3):
+    """Advance the state from ``t`` to ``t + h`` with ``u`` held constant (zero-order hold).
+
+    Classical RK4 on sub-steps no longer than ``max_substep`` [s] and no longer than
+    ``0.01 / lambda``, lambda the fastest rate of the plant (gravity or friction), so that the
+    error per step against a tight reference stays far below 1e-10 at h = 1 ms
+    (measured in tests/test_plant_model.py).
+    """
+    return Integrator(params, max_substep).step(t, x, u, h)
+
+
+class _Coefficients:
+    """Constants of the right-hand side, computed once per parameter set."""
+
+    __slots__ = ("a", "c", "d", "gb", "r1", "r2", "A", "w")
+
+    def __init__(self, params):
+        self.a = 1.0 / params.I1 + params.dM11
+        self.c = params.dM12
+        self.d = 1.0 / params.I_2 + params.dM22
+        self.gb = params.b * params.g + params.B
+        self.r1, self.r2 = params.r1, params.r2
+        self.A, self.w = params.A, params.w
+
+    def rhs(self, t, x, u):
+        q1, _, p1, p2 = x
+        v1 = self.a * p1 + self.c * p2
+        v2 = self.c * p1 + self.d * p2
+        tau = u + self.A * math.sin(self.w * t)
+        friction = self.r2 * (v1 - v2)
+        return (v1, v2,
+                self.gb * math.sin(q1) - self.r1 * v1 - friction - tau,
+                friction + tau)
+
+
+class Integrator:
+    """Fixed-step RK4 over one communication step with the input held.
+
+    Build once per parameter set (the FMU does so at the end of initialisation) and call
+    :meth:`step` every communication step.
+    """
+
+    def __init__(self, params, max_substep=1e-3):
+        if not max_substep > 0.0:
+            raise ValueError(f"max_substep = {max_substep!r} must be > 0")
+        self._k = k = _Coefficients(params)
+        rate = max(math.sqrt(abs(k.gb * k.a)), (k.r1 + k.r2) * (abs(k.a) + abs(k.d) + 2 * abs(k.c)))
+        self.max_substep = min(max_substep, 0.01 / rate) if rate > 0.0 else max_substep
+
+    def step(self, t, x, u, h):
+        """State at ``t + h`` from state ``x`` at ``t`` with input ``u`` held [SI]."""
+        k = self._k
+        a, c, d, gb, r1, r2, A, w = k.a, k.c, k.d, k.gb, k.r1, k.r2, k.A, k.w
+        sin = math.sin
+        n = max(1, math.ceil(h / self.max_substep - 1e-9))
+        dt = h / n
+        q1, q2, p1, p2 = x
+        for i in range(n):
+            ti = t + i * dt
+            # stage 1
+            v1 = a * p1 + c * p2; v2 = c * p1 + d * p2
+            tau = u + A * sin(w * ti); fr = r2 * (v1 - v2)
+            k1 = (v1, v2, gb * sin(q1) - r1 * v1 - fr - tau, fr + tau)
+            # stage 2
+            hq1 = q1 + 0.5 * dt * k1[0]; hp1 = p1 + 0.5 * dt * k1[2]; hp2 = p2 + 0.5 * dt * k1[3]
+            v1 = a * hp1 + c * hp2; v2 = c * hp1 + d * hp2
+            tau = u + A * sin(w * (ti + 0.5 * dt)); fr = r2 * (v1 - v2)
+            k2 = (v1, v2, gb * sin(hq1) - r1 * v1 - fr - tau, fr + tau)
+            # stage 3
+            hq1 = q1 + 0.5 * dt * k2[0]; hp1 = p1 + 0.5 * dt * k2[2]; hp2 = p2 + 0.5 * dt * k2[3]
+            v1 = a * hp1 + c * hp2; v2 = c * hp1 + d * hp2
+            fr = r2 * (v1 - v2)
+            k3 = (v1, v2, gb * sin(hq1) - r1 * v1 - fr - tau, fr + tau)
+            # stage 4
+            hq1 = q1 + dt * k3[0]; hp1 = p1 + dt * k3[2]; hp2 = p2 + dt * k3[3]
+            v1 = a * hp1 + c * hp2; v2 = c * hp1 + d * hp2
+            tau = u + A * sin(w * (ti + dt)); fr = r2 * (v1 - v2)
+            k4 = (v1, v2, gb * sin(hq1) - r1 * v1 - fr - tau, fr + tau)
+            s = dt / 6.0
+            q1 += s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            q2 += s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            p1 += s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            p2 += s * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        return (q1, q2, p1, p2)
