@@ -38,16 +38,28 @@ class AdaptiveIDAPBC:
         self.adaptive = bool(adaptive) and phi != regressors.NONE
         self.theta_hat = float(theta_hat_0)
 
-    def outputs(self, t, q1, q2, p1, p2):
-        """``(u, u_ida, u_adapt, theta_hat, Hd, yd)`` at time t for the measured state."""
+    def control(self, t, q1, q2, p1, p2, theta_hat):
+        """``(u, u_ida, u_adapt)`` [N.m] for an estimate ``theta_hat`` (thesis 3.2, 3.23)."""
         d = self.design
         u_ida = d.u_ida(q1, q2, p1, p2)
         if self.adaptive:
-            u_adapt = -regressors.phi(self.phi, t, q1, q2, p1, p2, d, self.w) * self.theta_hat
+            u_adapt = -regressors.phi(self.phi, t, q1, q2, p1, p2, d, self.w) * theta_hat
         else:
             u_adapt = 0.0
-        return (u_ida + u_adapt, u_ida, u_adapt, self.theta_hat,
-                d.Hd(q1, q2, p1, p2), d.yd(p1, p2))
+        return (u_ida + u_adapt, u_ida, u_adapt)
+
+    def adaptation_rate(self, t, q1, q2, p1, p2):
+        """``theta_hat' = K Phi G^T dHd/dp = K Phi yd`` (thesis 3.4, 3.24)."""
+        if not self.adaptive:
+            return 0.0
+        d = self.design
+        return self.K * regressors.phi(self.phi, t, q1, q2, p1, p2, d, self.w) * d.yd(p1, p2)
+
+    def outputs(self, t, q1, q2, p1, p2):
+        """``(u, u_ida, u_adapt, theta_hat, Hd, yd)`` at time t for the measured state."""
+        d = self.design
+        return self.control(t, q1, q2, p1, p2, self.theta_hat) + (
+            self.theta_hat, d.Hd(q1, q2, p1, p2), d.yd(p1, p2))
 
     def advance(self, t, h, q1, q2, p1, p2):
         """Integrate ``theta_hat' = K Phi yd`` from t to t + h with the state held."""

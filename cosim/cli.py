@@ -1,0 +1,85 @@
+"""Command line: ``idapbc build | list | run``.
+
+Errors the user can fix (unknown scenario, bad TOML, bad step, missing FMU) print one line
+and exit with code 2; a run that an FMU stopped exits with code 1 after writing what it has.
+"""
+import argparse
+import sys
+
+from . import metrics as metrics_mod
+from . import scenarios
+from .build import DEFAULT_DIR, build_fmus
+from .master import GAUSS_SEIDEL, JACOBI, MasterError
+
+
+def _cmd_build(args):
+    for name, path in build_fmus(args.out).items():
+        print(f"{name}: {path}")
+    return 0
+
+
+def _cmd_list(args):
+    for name in scenarios.available():
+        s = scenarios.load(name)
+        print(f"{name:<8} {s.title}  [{s.thesis}]")
+    return 0
+
+
+def _cmd_run(args):
+    from .runner import run_scenario
+
+    scenario = scenarios.load(args.scenario)
+    if args.step is not None and not args.step > 0:
+        raise UsageError(f"--step {args.step} must be > 0")
+    out = run_scenario(scenario, args.out, fmu_dir=args.fmu_dir, step=args.step, stop=args.stop,
+                       order=args.master)
+    print(metrics_mod.table([(f"{scenario.name} {r}", m) for r, m in out["metrics"].items()]))
+    print(f"wrote {out['dir']}/ (standard.csv, adaptive.csv, metrics.json, "
+          f"{scenario.name}.png) in {out['summary']['wall_time_s']:.1f} s")
+    if out["status"] != "ok":
+        for r, m in out["metrics"].items():
+            if m.get("message"):
+                print(f"idapbc: {scenario.name} {r} stopped: {m['message']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+class UsageError(Exception):
+    """Bad command-line input: one line, exit code 2."""
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="idapbc", description="Adaptive IDA-PBC for the inertia "
+                                "wheel inverted pendulum as FMI co-simulation FMUs")
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="build IWIPPlant.fmu and AdaptiveIDAPBC.fmu")
+    b.add_argument("--out", default=str(DEFAULT_DIR), help="output directory (dist/fmu)")
+    b.set_defaults(func=_cmd_build)
+    ls = sub.add_parser("list", help="list the scenarios")
+    ls.set_defaults(func=_cmd_list)
+    r = sub.add_parser("run", help="run a scenario with the standard and adaptive controller")
+    r.add_argument("scenario", help="scenario name (see 'idapbc list') or path to a .toml file")
+    r.add_argument("--out", default="results", help="output directory (results)")
+    r.add_argument("--step", type=float, help="communication step [s] (scenario's default)")
+    r.add_argument("--stop", type=float, help="stop time [s] (scenario's default)")
+    r.add_argument("--master", choices=(GAUSS_SEIDEL, JACOBI), default=GAUSS_SEIDEL,
+                   help="coupling order (gauss-seidel)")
+    r.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built (dist/fmu)")
+    r.set_defaults(func=_cmd_run)
+    return p
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (UsageError, scenarios.ScenarioError, MasterError) as err:
+        print(f"idapbc: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("idapbc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,37 @@
+"""Figures in the manner of thesis Figures 4.2-4.39: q, p, theta_hat, u against time."""
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+STYLE = {"standard": dict(color="tab:blue", ls="--", lw=1.2, label="standard IDA-PBC"),
+         "adaptive": dict(color="tab:red", ls="-", lw=1.2, label="adaptive IDA-PBC")}
+PANELS = (("q1", "$q_1$ [rad]"), ("q2", "$q_2$ [rad]"),
+          ("p1", "$p_1$ [kg m$^2$/s]"), ("p2", "$p_2$ [kg m$^2$/s]"),
+          ("theta_hat", r"$\hat\theta$"), ("u", "$u$ [N m]"))
+
+
+def scenario_figure(scenario, results, path, theta_true=None, window=None):
+    """Six panels, standard and adaptive overlaid; ``window`` limits the time axis [s]."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8.5), sharex=True)
+    for ax, (name, label) in zip(axes.flat, PANELS):
+        for run, data in results.items():
+            t = data["time"]
+            sel = t <= window if window else slice(None)
+            ax.plot(t[sel], data[name][sel], **STYLE[run])
+        if name == "theta_hat" and theta_true is not None:
+            ax.axhline(theta_true, color="k", lw=0.8, ls=":", label=r"true $\theta$")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[2, 0].legend(loc="best", fontsize=8)
+    title = scenario.title or scenario.name
+    if scenario.thesis:
+        title += f"\n(thesis {scenario.thesis})"
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,75 @@
+"""Monolithic reference solutions of the closed loop, integrated with scipy.
+
+Both call the very functions the FMUs run (:mod:`plant_model`, :mod:`controller`):
+
+* :func:`continuous`: the continuous-time closed loop ``[q, p, theta_hat]`` with
+  ``u = u_ida - Phi theta_hat`` evaluated continuously (what the thesis analyses).
+* :func:`zero_order_hold`: the sampled-data loop the Gauss-Seidel co-simulation realises:
+  ``u`` and the adaptation increment computed at ``t_k`` and held over the step, the plant
+  integrated between samples by ``solve_ivp``.
+"""
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from controller import AdaptiveIDAPBC
+from plant_model import rhs
+
+RTOL, ATOL = 1e-12, 1e-14
+FIELDS = ("q1", "q2", "p1", "p2", "theta_hat", "u")
+
+
+def make_law(scenario, run):
+    """The controller of ``scenario`` for run ``"standard"`` or ``"adaptive"``."""
+    c = scenario.controller_parameters(run)
+    return AdaptiveIDAPBC(scenario.design(), phi=int(c.get("phi", 0)), K=float(c.get("K", 1.0)),
+                          theta_hat_0=float(c.get("theta_hat_0", 0.0)),
+                          w=float(c.get("w", 1.0)), adaptive=c["adaptive"])
+
+
+def _table(t, z, law):
+    out = np.zeros(len(t), dtype=[("time", float)] + [(f, float) for f in FIELDS])
+    out["time"] = t
+    for i, f in enumerate(FIELDS[:5]):
+        out[f] = z[i]
+    out["u"] = [law.control(ti, *zi[:4], zi[4])[0] for ti, zi in zip(t, np.transpose(z))]
+    return out
+
+
+def continuous(scenario, run, stop=None, step=None):
+    """Continuous closed loop sampled at the communication points ``0, h, ..., stop``."""
+    stop = scenario.stop if stop is None else stop
+    step = scenario.step if step is None else step
+    law, params = make_law(scenario, run), scenario.plant_model_parameters()
+    n = int(round(stop / step))
+    t_eval = np.arange(n + 1) * step
+
+    def f(t, z):
+        u = law.control(t, z[0], z[1], z[2], z[3], z[4])[0]
+        return (*rhs(t, z[:4], u, params), law.adaptation_rate(t, *z[:4]))
+
+    z0 = (*scenario.initial_state(), law.theta_hat)
+    sol = solve_ivp(f, (0.0, t_eval[-1]), z0, method="DOP853", t_eval=t_eval,
+                    rtol=RTOL, atol=ATOL)
+    return _table(sol.t, sol.y, law)
+
+
+def zero_order_hold(scenario, run, stop=None, step=None):
+    """Sampled-data closed loop: ``u_k`` held on ``[t_k, t_k + h)``, plant by ``solve_ivp``."""
+    stop = scenario.stop if stop is None else stop
+    step = scenario.step if step is None else step
+    law, params = make_law(scenario, run), scenario.plant_model_parameters()
+    n = int(round(stop / step))
+    z = np.zeros((5, n + 1))
+    x = np.array(scenario.initial_state(), dtype=float)
+    for k in range(n + 1):
+        t = k * step
+        z[:4, k], z[4, k] = x, law.theta_hat
+        if k == n:
+            break
+        u = law.outputs(t, *x)[0]
+        law.advance(t, step, *x)
+        sol = solve_ivp(lambda s, y: rhs(s, y, u, params), (t, t + step), x,
+                        method="DOP853", rtol=RTOL, atol=ATOL)
+        x = sol.y[:, -1]
+    law_for_u = make_law(scenario, run)
+    return _table(np.arange(n + 1) * step, z, law_for_u)

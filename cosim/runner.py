@@ -1,0 +1,89 @@
+"""Run scenarios through the FMUs: the closed loop, files, metrics and figures."""
+from pathlib import Path
+import sys
+import time
+
+from . import metrics as metrics_mod
+from .build import DEFAULT_DIR, ensure_fmus
+from .master import GAUSS_SEIDEL, CoSimulation
+from .plots import scenario_figure
+from .results import write_csv, write_json
+
+STATE = ("q1", "q2", "p1", "p2")
+#: Plant outputs feed the controller, then the controller's u feeds the plant (Gauss-Seidel order).
+CONNECTIONS = [(f"plant.{v}", f"controller.{v}") for v in STATE] + [("controller.u", "plant.u")]
+
+
+def closed_loop(scenario, run, fmus, order=GAUSS_SEIDEL):
+    """The :class:`CoSimulation` of ``scenario`` with controller ``run`` (standard/adaptive)."""
+    return CoSimulation(
+        fmus={"plant": fmus["IWIPPlant"], "controller": fmus["AdaptiveIDAPBC"]},
+        connections=CONNECTIONS,
+        parameters={"plant": scenario.plant_parameters(),
+                    "controller": scenario.controller_parameters(run)},
+        order=order)
+
+
+class Progress:
+    """A one-line progress bar on stderr for long runs."""
+
+    def __init__(self, label, stream=None):
+        self.label, self.stream = label, stream or sys.stderr
+        self.t0 = time.perf_counter()
+
+    def __call__(self, k, n):
+        frac = k / n if n else 1.0
+        if not self.stream.isatty():          # logs and CI: one line when done
+            if k >= n:
+                self.stream.write(f"{self.label:<22} done in "
+                                  f"{time.perf_counter() - self.t0:.1f} s\n")
+            return
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r{self.label:<22} [{bar:<30}] {100 * frac:5.1f}% "
+                          f"{time.perf_counter() - self.t0:6.1f} s")
+        if k >= n:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def simulate(scenario, run, fmus=None, step=None, stop=None, order=GAUSS_SEIDEL,
+             progress=None, stop_when=None):
+    """Co-simulate one run; returns ``(merged structured array, RunResult)``."""
+    fmus = fmus or ensure_fmus(DEFAULT_DIR)
+    sim = closed_loop(scenario, run, fmus, order)
+    res = sim.run(stop=scenario.stop if stop is None else stop,
+                  step=scenario.step if step is None else step,
+                  progress=progress, stop_when=stop_when)
+    return res.merged(), res
+
+
+def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, stop=None,
+                 order=GAUSS_SEIDEL, show_progress=True):
+    """Run every controller of a scenario; write CSVs, ``metrics.json`` and figures.
+
+    Returns ``{"results": {run: array}, "metrics": {run: dict}, "dir": Path,
+    "status": "ok" | "error"}``.
+    """
+    fmus = ensure_fmus(fmu_dir)
+    target = Path(out_dir) / scenario.name
+    theta = scenario.true_theta()
+    results, mets, status, t0 = {}, {}, "ok", time.perf_counter()
+    for run in scenario.runs:
+        bar = Progress(f"{scenario.name} {run}") if show_progress else None
+        data, res = simulate(scenario, run, fmus, step, stop, order, bar)
+        results[run] = data
+        mets[run] = metrics_mod.compute(data, theta, status=res.status)
+        if res.status != "ok":
+            mets[run]["message"] = res.message
+            status = "error"
+        write_csv(target / f"{run}.csv", data)
+    elapsed = time.perf_counter() - t0
+    summary = {"scenario": scenario.name, "title": scenario.title, "thesis": scenario.thesis,
+               "status": status, "master": order,
+               "step": scenario.step if step is None else step,
+               "stop": scenario.stop if stop is None else stop,
+               "theta_true": theta, "wall_time_s": round(elapsed, 3), "runs": mets}
+    write_json(target / "metrics.json", summary)
+    scenario_figure(scenario, results, target / f"{scenario.name}.png", theta)
+    return {"results": results, "metrics": mets, "dir": target, "status": status,
+            "summary": summary}
