@@ -22,7 +22,9 @@ import shutil
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.simulation import apply_start_values
 
 GAUSS_SEIDEL, JACOBI = "gauss-seidel", "jacobi"
@@ -98,19 +100,32 @@ class _Component:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=name)
-        self.fmu.instantiate(callbacks=None, loggingOn=False)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._get = self.fmu._functions["fmi2GetReal"]
         self._set = self.fmu._functions["fmi2SetReal"]
         self._step = self.fmu._functions["fmi2DoStep"]
         self._c = self.fmu.component
         self.fresh = False
 
+    def _log(self, env, instance, status, category, message):
+        if status > _OK_OR_WARNING:
+            self.messages.append(message.decode("utf-8", "replace"))
+
+    def last_message(self):
+        """The FMU's last error message, or an empty string."""
+        return f": {self.messages[-1]}" if self.messages else ""
+
     def read(self):
         """Read every Real output into ``out_buf`` (once until the next input change)."""
         if not self.fresh:
             status = self._get(self._c, self.out_vr, len(self.outputs), self.out_buf)
             if status > _OK_OR_WARNING:
-                raise MasterError(f"{self.name}: fmi2GetReal failed with status {status}")
+                raise MasterError(f"{self.name}: fmi2GetReal failed with status {status}"
+                                  f"{self.last_message()}")
             self.fresh = True
         return self.out_buf
 
@@ -118,7 +133,7 @@ class _Component:
         status = self._step(self._c, t, h, 1)
         if status > _OK_OR_WARNING:
             raise MasterError(f"{self.name}: fmi2DoStep at t = {t:.6g} s failed "
-                              f"with status {status}")
+                              f"with status {status}{self.last_message()}")
         self.fresh = False
 
     def free(self):
@@ -150,7 +165,8 @@ class _Link:
     def apply(self):
         status = self.dst._set(self.dst._c, self.vr, self.n, self.buf)
         if status > _OK_OR_WARNING:
-            raise MasterError(f"{self.dst.name}: fmi2SetReal failed with status {status}")
+            raise MasterError(f"{self.dst.name}: fmi2SetReal failed with status {status}"
+                              f"{self.dst.last_message()}")
         self.dst.fresh = False
 
 
@@ -253,8 +269,10 @@ class CoSimulation:
             try:
                 c.fmu.exitInitializationMode()
             except Exception:
-                raise MasterError(f"{name}: initialization refused (fmi2Error) - check its "
-                                  "parameters; the FMU log says which one") from None
+                raise MasterError(f"{name}: initialization failed"
+                                  f"{c.last_message() or ' - check its parameters'}") from None
+            if c.messages:
+                raise MasterError(f"{name}: initialization refused{c.last_message()}")
             c.fresh = False
 
     # -- time loop -------------------------------------------------------------------------

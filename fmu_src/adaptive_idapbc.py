@@ -4,6 +4,8 @@ A thin adapter over :mod:`controller`. ``u = u_ida - Phi theta_hat`` with direct
 feedthrough: outputs reflect the inputs set just before they are read, so a Gauss-Seidel
 master gets an exact zero-order-hold controller. ``theta_hat`` is integrated over each step.
 """
+import math
+
 from pythonfmu import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
@@ -35,6 +37,9 @@ _OUTPUTS = (("u", "N.m", "control torque u = u_ida + u_adapt"),
             ("theta_hat", "1", "parameter estimate theta_hat"),
             ("Hd", "J", "closed-loop energy Hd(q, p)"),
             ("yd", "1/s", "passive output yd = G^T Md^-1 p"))
+
+
+_ZEROS = (0.0,) * len(_OUTPUTS)
 
 
 class AdaptiveIDAPBC(Slave):
@@ -89,7 +94,12 @@ class AdaptiveIDAPBC(Slave):
 
     def _outputs(self):
         if self._out is None:
-            law = self._law if self._law is not None else self._build()
+            law = self._law
+            if law is None:                  # before initialisation ends: a preview
+                try:
+                    law = self._build()
+                except (ParameterError, DesignError, ValueError):
+                    return _ZEROS
             self._out = law.outputs(self.time, *self.inputs)
         return self._out
 
@@ -100,11 +110,17 @@ class AdaptiveIDAPBC(Slave):
         try:
             self._law = self._build()
         except (ParameterError, DesignError, ValueError) as err:
-            self.log(f"AdaptiveIDAPBC: {err}", Fmi2Status.error)
-            raise
+            return self.refuse(str(err))
         self._out = None
 
     def do_step(self, current_time, step_size):
+        if self.step_refused():
+            return False
+        for (name, _, _), value in zip(_INPUTS, self.inputs):
+            if not math.isfinite(value):
+                self.log(f"AdaptiveIDAPBC: input {name} = {value!r} at t = {current_time:.6g} s "
+                         "is not finite; step refused", Fmi2Status.error)
+                return False
         self._law.advance(current_time, step_size, *self.inputs)
         self.time = current_time + step_size
         self._out = None

@@ -6,6 +6,7 @@ from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer
 from pythonfmu import Real as _Real
+from pythonfmu.enums import Fmi2Status
 
 #: SI base-unit exponents of every unit used by the FMUs (FMI 2.0 UnitDefinitions).
 UNITS = {
@@ -47,7 +48,26 @@ class Real(_Real):
 
 
 class Slave(Fmi2Slave):
-    """Fmi2Slave that writes UnitDefinitions and offers one-line variable registration."""
+    """Fmi2Slave that writes UnitDefinitions and offers one-line variable registration.
+
+    A refused configuration is logged with status error (naming the parameter and the rule)
+    and every later step is refused. pythonfmu turns a Python exception into fmi2Fatal and
+    drops queued log messages, so the slaves log and refuse instead of raising.
+    """
+
+    error = None
+
+    def refuse(self, message):
+        """Log ``message`` with status error and refuse all further steps."""
+        self.error = message
+        self.log(f"{self.modelName}: {message}", Fmi2Status.error)
+
+    def step_refused(self):
+        """True (after logging why) when the instance must not step."""
+        if self.error is not None:
+            self.log(f"{self.modelName}: step refused: {self.error}", Fmi2Status.error)
+            return True
+        return False
 
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)

@@ -3,6 +3,8 @@
 A thin adapter over :mod:`plant_model`: parameters of thesis Table 4.2 and chapter 4
 uncertainties, RK4 over each communication step with the input ``u`` held.
 """
+import math
+
 from pythonfmu import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
@@ -32,6 +34,10 @@ _STATE = (("q1", "rad", "pendulum angle from upright, q1 = theta1"),
           ("p1", "kg.m2/s", "generalised momentum p1 (p = M qdot)"),
           ("p2", "kg.m2/s", "generalised momentum p2 (p = M qdot)"))
 _INITIAL = {"q1": 0.2, "q2": 0.0, "p1": 0.0, "p2": 0.0}
+
+
+#: Largest state magnitude accepted (rad, kg.m2/s); beyond it the run has blown up.
+MAX_STATE = 1e8
 
 
 class IWIPPlant(Slave):
@@ -87,11 +93,25 @@ class IWIPPlant(Slave):
             self._params = self._parameters().validate()
         except ParameterError as err:
             self._params = None
-            self.log(f"IWIPPlant: {err}", Fmi2Status.error)
-            raise
+            return self.refuse(str(err))
+        x0 = tuple(float(v) for v in (self.q1_0, self.q2_0, self.p1_0, self.p2_0))
+        for name, value in zip(("q1_0", "q2_0", "p1_0", "p2_0"), x0):
+            if not math.isfinite(value):
+                return self.refuse(f"initial value {name} = {value!r} must be finite")
         self._integrator = Integrator(self._params)
-        self.x = tuple(float(v) for v in (self.q1_0, self.q2_0, self.p1_0, self.p2_0))
+        self.x = x0
 
     def do_step(self, current_time, step_size):
-        self.x = self._integrator.step(current_time, self.x, self.u, step_size)
+        if self.step_refused():
+            return False
+        if not math.isfinite(self.u):
+            self.log(f"IWIPPlant: input u = {self.u!r} at t = {current_time:.6g} s is not finite; "
+                     "step refused", Fmi2Status.error)
+            return False
+        x = self._integrator.step(current_time, self.x, self.u, step_size)
+        if not all(abs(v) < MAX_STATE for v in x):
+            self.log(f"IWIPPlant: state {x} at t = {current_time + step_size:.6g} s left the "
+                     f"sane range |x| < {MAX_STATE:g}; step refused", Fmi2Status.error)
+            return False
+        self.x = x
         return True

@@ -1,0 +1,110 @@
+"""The built FMUs through fmpy: validation, interface of design.md section 6, behaviour."""
+import math
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from controller import AdaptiveIDAPBC as Law, IDAPBCDesign
+from plant_model import Integrator, IWIPParameters
+
+PLANT_INTERFACE = {
+    "input": ["u"],
+    "output": ["q1", "q2", "p1", "p2", "theta1", "theta2", "dq1", "dq2", "H"],
+    "parameter": ["m", "M", "l", "L", "I_A", "I_2", "g", "r1", "r2", "A", "w", "dM11",
+                  "dM12", "dM22", "B", "q1_0", "q2_0", "p1_0", "p2_0"],
+}
+CONTROLLER_INTERFACE = {
+    "input": ["q1", "q2", "p1", "p2"],
+    "output": ["u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd"],
+    "parameter": ["m", "M", "l", "L", "I_A", "I_2", "g", "gamma1", "gamma2", "Kp", "Kv", "K1",
+                  "adaptive", "phi", "K", "theta_hat_0", "w"],
+}
+
+
+@pytest.mark.parametrize("name", ["IWIPPlant", "AdaptiveIDAPBC"])
+def test_fmpy_validation_reports_nothing(fmus, name):
+    assert validate_fmu(str(fmus[name])) == []
+
+
+@pytest.mark.parametrize("name, interface", [("IWIPPlant", PLANT_INTERFACE),
+                                             ("AdaptiveIDAPBC", CONTROLLER_INTERFACE)])
+def test_interface_of_design_card(fmus, name, interface):
+    md = read_model_description(str(fmus[name]))
+    for causality, names in interface.items():
+        found = [v.name for v in md.modelVariables if v.causality == causality]
+        assert sorted(found) == sorted(names), causality
+    units = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        assert v.description, v.name
+        assert v.start is not None, v.name
+        if v.type == "Real":
+            assert v.unit in units, v.name
+    assert md.coSimulation.needsExecutionTool is False
+    assert md.defaultExperiment.stepSize == "0.001" or float(md.defaultExperiment.stepSize) == 1e-3
+    types = {v.name: v.type for v in md.modelVariables}
+    if name == "AdaptiveIDAPBC":
+        assert types["adaptive"] == "Boolean" and types["phi"] == "Integer"
+
+
+def test_plant_under_simulate_fmu_matches_plant_model(fmus):
+    """fmpy's own driver (output_interval is the communication step for CS)."""
+    res = simulate_fmu(str(fmus["IWIPPlant"]), stop_time=1.0, output_interval=1e-3,
+                       start_values={"A": 0.8, "q1_0": 0.1})
+    params = IWIPParameters(A=0.8)
+    integ, x = Integrator(params), (0.1, 0.0, 0.0, 0.0)
+    for k in range(1000):
+        x = integ.step(k * 1e-3, x, 0.0, 1e-3)
+    np.testing.assert_allclose([res["q1"][-1], res["q2"][-1], res["p1"][-1], res["p2"][-1]], x,
+                               rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(res["theta2"], res["q2"] - res["q1"], atol=1e-15)
+
+
+def test_controller_under_simulate_fmu(fmus):
+    """Held inputs: u = u_ida constant; theta_hat integrates K Phi yd exactly over steps."""
+    start = {"q1": 0.1, "q2": 0.5, "p1": 0.002, "p2": -0.01, "phi": 2, "K": 1e-3}
+    res = simulate_fmu(str(fmus["AdaptiveIDAPBC"]), stop_time=0.5, output_interval=1e-3,
+                       start_values=start)
+    law = Law(IDAPBCDesign(), phi=2, K=1e-3)
+    x = (0.1, 0.5, 0.002, -0.01)
+    rate = law.adaptation_rate(0.0, *x)
+    np.testing.assert_allclose(res["u_ida"], IDAPBCDesign().u_ida(*x), rtol=1e-14)
+    np.testing.assert_allclose(res["theta_hat"], rate * res["time"], rtol=1e-10, atol=1e-18)
+    np.testing.assert_allclose(res["u"], res["u_ida"] + res["u_adapt"], rtol=1e-14)
+
+
+def _instance(path):
+    md = read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe")
+    fmu.instantiate()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return fmu, vr
+
+
+def test_controller_has_direct_feedthrough(fmus):
+    """u read right after setting the inputs reflects them (no step needed)."""
+    fmu, vr = _instance(fmus["AdaptiveIDAPBC"])
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.setInteger([vr["phi"]], [1])
+        fmu.setReal([vr["theta_hat_0"]], [0.3])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        d = IDAPBCDesign()
+        for x in ((0.2, 0.0, 0.0, 0.0), (-0.05, 3.0, 0.001, 0.02)):
+            fmu.setReal([vr[n] for n in ("q1", "q2", "p1", "p2")], list(x))
+            u, ua, hd, yd = fmu.getReal([vr["u"], vr["u_adapt"], vr["Hd"], vr["yd"]])
+            assert u == pytest.approx(d.u_ida(*x), rel=1e-15, abs=1e-15)  # sin(0) = 0
+            assert ua == 0.0 and hd == pytest.approx(d.Hd(*x), rel=1e-15)
+            assert yd == pytest.approx(d.yd(x[2], x[3]), rel=1e-15, abs=1e-18)
+        fmu.doStep(0.0, 0.5)
+        u, ua = fmu.getReal([vr["u"], vr["u_adapt"]])
+        theta = 0.3 + 1.0 * d.yd(x[2], x[3]) * (1.0 - math.cos(0.5))   # K = 1, exact ZOH integral
+        assert ua == pytest.approx(-math.sin(0.5) * theta, rel=1e-14)
+        assert u == pytest.approx(d.u_ida(*x) + ua, rel=1e-14)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
