@@ -1,4 +1,4 @@
-"""Command line: ``idapbc build | list | run``.
+"""Command line: ``idapbc build | list | run | report``.
 
 Errors the user can fix (unknown scenario, bad TOML, bad step, missing FMU) print one line
 and exit with code 2; a run that an FMU stopped exits with code 1 after writing what it has.
@@ -44,6 +44,20 @@ def _cmd_run(args):
     return 0
 
 
+def _cmd_report(args):
+    from .report import run_all, write_report
+
+    names = args.only.split(",") if args.only else None
+    for n in names or []:
+        scenarios.load(n)
+    M, S, summaries = run_all(args.results, fmu_dir=args.fmu_dir, names=names)
+    path, verdicts = write_report(M, S, summaries, args.out)
+    for n, (verdict, _) in verdicts.items():
+        print(f"{n:<6} {verdict}")
+    print(f"wrote {path}")
+    return 0
+
+
 class UsageError(Exception):
     """Bad command-line input: one line, exit code 2."""
 
@@ -66,6 +80,12 @@ def parser():
                    help="coupling order (gauss-seidel)")
     r.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built (dist/fmu)")
     r.set_defaults(func=_cmd_run)
+    rep = sub.add_parser("report", help="run every scenario and write the reproduction report")
+    rep.add_argument("--out", default="docs/reproduction.md", help="report file")
+    rep.add_argument("--results", default="results", help="where the runs are written")
+    rep.add_argument("--only", help="comma-separated scenario names (default: all)")
+    rep.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
+    rep.set_defaults(func=_cmd_report)
     return p
 
 

@@ -203,10 +203,10 @@ class CoSimulation:
     def run(self, stop, step, start=0.0, progress=None, stop_when=None):
         """Co-simulate from ``start`` to ``stop`` [s] with communication step ``step`` [s].
 
-        ``progress(k, n)`` is called about a hundred times; ``stop_when(outputs)`` with the
-        merged-name dict of the latest outputs ends the run early when it returns a reason.
-        An FMU error ends the run: the returned result keeps what was computed and has
-        ``status = "error"`` and the message.
+        ``progress(k, n)`` is called about a hundred times. ``stop_when = (component,
+        output, limit)`` ends the run early (``status = "stopped"``) once ``|output| > limit``
+        or the output is not finite. An FMU error ends the run: the returned result keeps
+        what was computed and has ``status = "error"`` and the message.
         """
         if self.order not in (GAUSS_SEIDEL, JACOBI):
             raise MasterError(f"unknown master order {self.order!r} "
@@ -281,6 +281,12 @@ class CoSimulation:
         times = np.empty(n + 1)
         comp_list = list(comps.items())
         jacobi = self.order == JACOBI
+        watch = None
+        if stop_when is not None:
+            w_comp, w_var, w_limit = stop_when
+            if w_comp not in comps or w_var not in comps[w_comp].out_index:
+                raise MasterError(f"stop condition names unknown output {w_comp}.{w_var}")
+            watch = (records[w_comp], comps[w_comp].out_index[w_var], float(w_limit))
         report = max(1, n // 100)
         status, message, k = "ok", "", 0
         try:
@@ -303,11 +309,12 @@ class CoSimulation:
                         c.read()
                         records[name][k] = c.out_view
                 times[k] = t
-                if stop_when is not None:
-                    reason = stop_when({v.name: records[name][k][i] for name, c in comp_list
-                                        for i, v in enumerate(c.outputs)})
-                    if reason:
-                        status, message = "stopped", str(reason)
+                if watch is not None:
+                    value = watch[0][k, watch[1]]
+                    if not abs(value) <= watch[2]:
+                        status = "stopped"
+                        message = (f"{stop_when[0]}.{stop_when[1]} = {value:.6g} exceeded "
+                                   f"{watch[2]:.6g} at t = {t:.6g} s")
                         k += 1
                         break
                 if k == n:

@@ -21,7 +21,8 @@ def compute(result, theta_true=None, status="ok"):
     not settled), overshoot [%] (largest excursion of q1 past zero, of |q1(0)|), peak_u [N.m],
     int_u2 [N^2.m^2.s], iae_q1 [rad.s], final_theta_hat, theta_error (final minus true),
     ultimate_bound_q1 [rad] (max |q1| over the last 10 %), final_q2 [rad], max_abs_q1 [rad],
-    verdict (converged, bounded, diverged).
+    fallen_at [s] (first time |q1| > pi/2, None if never), verdict (converged, bounded,
+    diverged).
     """
     t, q1 = result["time"], result["q1"]
     u, q2 = result["u"], result["q2"]
@@ -29,6 +30,8 @@ def compute(result, theta_true=None, status="ok"):
     band = BAND * abs(q10) if q10 != 0 else 1e-4
     finite = bool(np.all(np.isfinite(q1)) and np.all(np.isfinite(u)))
     out = {"status": status, "duration": float(t[-1] - t[0]), "samples": int(len(t))}
+    fallen = np.nonzero(~(np.abs(q1) <= FALLEN_ANGLE))[0]
+    out["fallen_at"] = float(t[fallen[0]]) if len(fallen) else None
     abs_q1 = np.abs(q1)
     outside = np.nonzero(abs_q1 > band)[0]
     if len(outside) == 0:

@@ -28,6 +28,8 @@ def scenario_figure(scenario, results, path, theta_true=None, window=None):
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[2, 0].legend(loc="best", fontsize=8)
     title = scenario.title or scenario.name
+    if window:
+        title += f" - first {window:g} s"
     if scenario.thesis:
         title += f"\n(thesis {scenario.thesis})"
     fig.suptitle(title, fontsize=11)

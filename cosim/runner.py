@@ -4,6 +4,7 @@ import sys
 import time
 
 from . import metrics as metrics_mod
+from .metrics import FALLEN_ANGLE
 from .build import DEFAULT_DIR, ensure_fmus
 from .master import GAUSS_SEIDEL, CoSimulation
 from .plots import scenario_figure
@@ -46,9 +47,16 @@ class Progress:
         self.stream.flush()
 
 
+#: Scenario runs end when the pendulum has fallen (|q1| > pi/2): nothing after it is of use.
+FALLEN = ("plant", "q1", FALLEN_ANGLE)
+
+
 def simulate(scenario, run, fmus=None, step=None, stop=None, order=GAUSS_SEIDEL,
-             progress=None, stop_when=None):
-    """Co-simulate one run; returns ``(merged structured array, RunResult)``."""
+             progress=None, stop_when=FALLEN):
+    """Co-simulate one run; returns ``(merged structured array, RunResult)``.
+
+    By default the run ends early, with ``status = "stopped"``, once the pendulum has fallen.
+    """
     fmus = fmus or ensure_fmus(DEFAULT_DIR)
     sim = closed_loop(scenario, run, fmus, order)
     res = sim.run(stop=scenario.stop if stop is None else stop,
@@ -73,8 +81,9 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
         data, res = simulate(scenario, run, fmus, step, stop, order, bar)
         results[run] = data
         mets[run] = metrics_mod.compute(data, theta, status=res.status)
-        if res.status != "ok":
+        if res.message:
             mets[run]["message"] = res.message
+        if res.status == "error":
             status = "error"
         write_csv(target / f"{run}.csv", data)
     elapsed = time.perf_counter() - t0
@@ -85,5 +94,8 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
                "theta_true": theta, "wall_time_s": round(elapsed, 3), "runs": mets}
     write_json(target / "metrics.json", summary)
     scenario_figure(scenario, results, target / f"{scenario.name}.png", theta)
+    if scenario.zoom:
+        scenario_figure(scenario, results, target / f"{scenario.name}_zoom.png", theta,
+                        window=scenario.zoom)
     return {"results": results, "metrics": mets, "dir": target, "status": status,
             "summary": summary}

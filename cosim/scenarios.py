@@ -6,7 +6,7 @@ A scenario file (copy one from ``cosim/scenarios/`` and edit it)::
     title = "Simulation 2: input disturbance A sin(t), A = 0.8"
     thesis = "Section 4.3, Figures 4.5-4.8"
     claim = "..."                 # what the thesis says happens (for the report)
-    [experiment]                  # stop [s], step [s] (communication step)
+    [experiment]                  # stop [s], step [s] (communication step), zoom [s]
     [plant]                       # IWIPPlant parameters by FMU name (A, w, r2, B, q1_0, ...)
     [uncertainty]                 # D11: structured inverse-inertia perturbation (thesis 4.5)
     [controller]                  # AdaptiveIDAPBC parameters (phi, K, theta_hat_0, w, gains)
@@ -26,7 +26,7 @@ _PLANT_NAMES = set(IWIPParameters.__dataclass_fields__) | {"q1_0", "q2_0", "p1_0
 _CONTROLLER_NAMES = set(PHYSICAL_NAMES) | set(Gains.__dataclass_fields__) | {
     "phi", "K", "theta_hat_0", "w", "adaptive"}
 _TOP = {"name", "title", "thesis", "claim", "experiment", "plant", "uncertainty",
-        "controller", "runs", "wide_stop"}
+        "controller", "runs"}
 
 
 class ScenarioError(ValueError):
@@ -47,7 +47,7 @@ class Scenario:
     controller: dict = field(default_factory=dict)
     D11: float = 0.0
     runs: tuple = ("standard", "adaptive")
-    wide_stop: float = 0.0
+    zoom: float = 0.0
     source: str = ""
 
     def design(self):
@@ -124,7 +124,7 @@ def from_dict(data, source="", default_name="scenario"):
     if unknown:
         raise ScenarioError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
     exp = data.get("experiment", {})
-    bad = set(exp) - {"stop", "step"}
+    bad = set(exp) - {"stop", "step", "zoom"}
     if bad:
         raise ScenarioError(f"{where}: unknown [experiment] key(s) {', '.join(sorted(bad))}")
     plant, ctrl = dict(data.get("plant", {})), dict(data.get("controller", {}))
@@ -147,11 +147,12 @@ def from_dict(data, source="", default_name="scenario"):
     if not runs or set(runs) - {"standard", "adaptive"}:
         raise ScenarioError(f"{where}: runs must be a list of 'standard' and/or 'adaptive'")
     try:
-        stop, step = float(exp.get("stop", 20.0)), float(exp.get("step", 1e-3))
+        stop, step, zoom = (float(exp.get(k, d)) for k, d in
+                            (("stop", 20.0), ("step", 1e-3), ("zoom", 0.0)))
     except (TypeError, ValueError):
         raise ScenarioError(f"{where}: [experiment] stop and step must be numbers") from None
     return Scenario(name=str(data.get("name", default_name)), title=str(data.get("title", "")),
                     thesis=str(data.get("thesis", "")), claim=str(data.get("claim", "")),
                     stop=stop, step=step, plant=plant, controller=ctrl,
                     D11=float(unc.get("D11", 0.0)), runs=runs,
-                    wide_stop=float(data.get("wide_stop", 0.0)), source=source)
+                    zoom=zoom, source=source)

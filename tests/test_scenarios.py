@@ -1,0 +1,165 @@
+"""Thesis simulations 3-11: each scenario's outcome asserted from measured values, and the
+energy certificate (design.md section 4) for the friction and inertia cases.
+
+Where the thesis' claim is not reproduced, the test asserts what we measure; the reason is
+in docs/reproduction.md. Scenarios with 120-400 s horizons are marked slow.
+"""
+import numpy as np
+import pytest
+
+from cosim import metrics, reference, scenarios
+from cosim.report import energy_budget, stalled_estimate
+from cosim.runner import simulate
+from tests.test_cosim import certificate_residual
+
+_CACHE = {}
+
+
+@pytest.fixture(scope="module")
+def measure(fmus):
+    """``measure(name, run)`` -> metrics of a full scenario run (cached per session)."""
+    def get(name, run):
+        if (name, run) not in _CACHE:
+            s = scenarios.load(name)
+            data, res = simulate(s, run, fmus)
+            _CACHE[name, run] = metrics.compute(data, s.true_theta(), res.status)
+        return _CACHE[name, run]
+    return get
+
+
+def test_every_scenario_file_loads_with_the_thesis_values():
+    expected = {"sim1": (0, None, None), "sim2": (1, 1.08, 0.8), "sim3": (2, 2.08e-5, 0.0012),
+                "sim4": (2, 2.08e-5, 0.0017), "sim5": (2, 2.08e-5, 0.02),
+                "sim6": (3, 7.08e3, 15.0), "sim7": (3, 7.08e3, -22.0),
+                "sim8": (3, 7.08e3, -22.0), "sim9": (3, 7.08e3, -22.0),
+                "sim10": (3, 7.08e4, -22.0), "sim11": (3, 7.08e4, 15.0)}
+    assert scenarios.available() == list(expected)
+    for name, (phi, K, theta) in expected.items():
+        s = scenarios.load(name)
+        assert s.controller.get("phi", 0) == phi
+        if K is not None:
+            assert s.controller["K"] == K and s.true_theta() == theta
+        assert s.initial_state() == (0.2, 0.0, 0.0, 0.0)
+    assert scenarios.load("sim8").controller["theta_hat_0"] == -25.0
+    assert scenarios.load("sim9").controller["theta_hat_0"] == 25.0
+
+
+def test_structured_dM_from_D11():
+    s = scenarios.load("sim6")
+    d = s.design()
+    p = s.plant_parameters()
+    np.testing.assert_allclose([p["dM11"], p["dM12"], p["dM22"]],
+                               [15.0, -15.0 * d.c, 15.0 * d.c ** 2], rtol=1e-15)
+    # perturbed inertia (M^-1 + dM)^-1; the thesis prints [[0.0264, -1.8e-5], [., 0.0004]]
+    Mt = np.linalg.inv(np.diag([1 / d.I1, 1 / d.I2]) + np.array([[p["dM11"], p["dM12"]],
+                                                                  [p["dM12"], p["dM22"]]]))
+    np.testing.assert_allclose(Mt[0, 0], 0.0264, atol=5e-5)
+    np.testing.assert_allclose(Mt[0, 1], -3.18e-5, atol=1e-7)      # not -1.8e-5
+
+
+@pytest.mark.parametrize("name", ["sim3", "sim6", "sim11"])
+def test_energy_certificate_friction_and_inertia(fmus, name):
+    """Residual of W' = -Kv yd^2 along the co-simulation: measured 0.19 % (sim3) and 0.76 %
+    (sim6, sim11: 2 %) of the dissipated energy at h = 1 ms, halving with h. With the wrong
+    sign of the true theta the residual is O(W) instead."""
+    s = scenarios.load(name)
+    d, theta, K = s.design(), s.true_theta(), s.controller["K"]
+    res = {}
+    for h in (1e-3, 5e-4):
+        data, _ = simulate(s, "adaptive", fmus, step=h, stop=20.0)
+        r, dissipated = certificate_residual(data, d, theta, K)
+        res[h] = np.max(np.abs(r))
+    assert res[1e-3] < 0.025 * dissipated
+    np.testing.assert_allclose(res[1e-3] / res[5e-4], 2.0, rtol=0.1)
+    wrong, _ = certificate_residual(data, d, -theta, K)
+    assert np.max(np.abs(wrong)) > 20 * res[5e-4]
+
+
+@pytest.mark.parametrize("name", ["sim2", "sim3", "sim6"])
+def test_energy_certificate_in_continuous_time(name):
+    """The continuous-time closed loop (scipy, rtol 1e-12) satisfies the certificate to the
+    integration error (dissipation by Simpson's rule on 1 ms samples): measured 5e-10 J."""
+    from scipy.integrate import cumulative_simpson
+
+    s = scenarios.load(name)
+    ref = reference.continuous(s, "adaptive", stop=10.0, step=1e-3)
+    d, K = s.design(), s.controller["K"]
+    Hd = np.array([d.Hd(*x) for x in zip(ref["q1"], ref["q2"], ref["p1"], ref["p2"])])
+    yd = np.array([d.yd(a, b) for a, b in zip(ref["p1"], ref["p2"])])
+    W = Hd + (ref["theta_hat"] - s.true_theta()) ** 2 / (2 * K)
+    dissipated = cumulative_simpson(d.Kv * yd ** 2, x=ref["time"], initial=0.0)
+    r = W - W[0] + dissipated
+    assert np.max(np.abs(r)) < 1e-7 * dissipated[-1]
+
+
+def test_sim3_both_converge_adaptive_faster(measure):
+    std, ada = measure("sim3", "standard"), measure("sim3", "adaptive")
+    assert std["verdict"] == ada["verdict"] == "converged"
+    assert ada["settling_time"] < std["settling_time"]       # measured 6.8 s vs 10.3 s
+    assert abs(ada["theta_error"]) > 1e-4                     # theta_hat does not reach r2
+
+
+def test_sim5_both_fall_not_as_in_the_thesis(measure):
+    """Thesis Fig. 4.18: adaptive stabilises at r2 = 0.02. Measured: both fall (|q1| > pi/2),
+    the standard at 0.637 s and the adaptive at 0.669 s; the Lyapunov budget explains it."""
+    std, ada = measure("sim5", "standard"), measure("sim5", "adaptive")
+    assert std["verdict"] == ada["verdict"] == "diverged"
+    assert 0.5 < std["fallen_at"] < ada["fallen_at"] < 1.0
+    b = energy_budget(scenarios.load("sim5"))
+    assert b["parameter"] > b["well"] > energy_budget(scenarios.load("sim3"))["total"]
+
+
+def test_sim6_both_converge_adaptive_faster_smoother_than_nominal(measure):
+    std, ada = measure("sim6", "standard"), measure("sim6", "adaptive")
+    assert std["verdict"] == ada["verdict"] == "converged"
+    assert ada["settling_time"] < std["settling_time"]       # measured 3.06 s vs 3.60 s
+    assert std["overshoot"] < measure("sim1", "standard")["overshoot"]
+    assert abs(ada["theta_error"]) > 1.0                      # estimate far from D11 = 15
+
+
+def test_sim11_large_K_worse_than_sim6(measure):
+    ada, ref = measure("sim11", "adaptive"), measure("sim6", "adaptive")
+    assert ada["verdict"] == "converged"
+    assert ada["settling_time"] > 2 * ref["settling_time"]    # measured 12.0 s vs 3.06 s
+    assert ada["final_theta_hat"] == pytest.approx(stalled_estimate(scenarios.load("sim11")),
+                                                   abs=1e-3)
+
+
+def test_stalled_estimate_makes_every_wheel_angle_an_equilibrium():
+    """theta_hat* = -Kp/(N1 N3): with q1 = 0 and p = 0 the adaptive torque vanishes for any q2."""
+    from controller import AdaptiveIDAPBC, regressors
+
+    s = scenarios.load("sim7")
+    th = stalled_estimate(s)
+    np.testing.assert_allclose(th, -22.906, atol=1e-3)
+    law = AdaptiveIDAPBC(s.design(), phi=regressors.INERTIA, K=7.08e3, theta_hat_0=th)
+    for q2 in (-300.0, 1.0, 118.4):
+        assert abs(law.outputs(0.0, 0.0, q2, 0.0, 0.0)[0]) < 1e-15 * max(1.0, abs(q2))
+        assert law.adaptation_rate(0.0, 0.0, q2, 0.0, 0.0) == 0.0
+
+
+@pytest.mark.slow
+def test_sim4_adaptive_converges_standard_falls(measure):
+    std, ada = measure("sim4", "standard"), measure("sim4", "adaptive")
+    assert ada["verdict"] == "converged"
+    assert std["verdict"] == "diverged" and 40.0 < std["fallen_at"] < 60.0   # measured 48.5 s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["sim7", "sim10"])
+def test_sim7_sim10_adaptive_slower_than_standard(measure, name):
+    std, ada = measure(name, "standard"), measure(name, "adaptive")
+    assert std["verdict"] == ada["verdict"] == "converged"
+    assert ada["settling_time"] > 5 * std["settling_time"]   # 56 s / 108 s vs 7.5 s
+    assert ada["final_theta_hat"] == pytest.approx(stalled_estimate(scenarios.load(name)),
+                                                   abs=1e-3)
+    assert abs(ada["final_q2"]) > 50.0                        # q2 stalls away from 0
+
+
+@pytest.mark.slow
+def test_sim8_worse_and_sim9_better_than_sim7(measure):
+    ref = measure("sim7", "adaptive")
+    assert measure("sim8", "adaptive")["settling_time"] > ref["settling_time"]
+    sim9 = measure("sim9", "adaptive")
+    assert sim9["settling_time"] < ref["settling_time"]
+    assert sim9["peak_u"] > 1.5 * measure("sim9", "standard")["peak_u"]   # 2.10 vs 1.34 N.m
