@@ -38,7 +38,9 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None):
         with contextlib.redirect_stdout(io.StringIO()):
             path = FmuBuilder.build_FMU(SCRIPTS[name], dest=out_dir,
                                         project_files=project_files(),
-                                        needsExecutionTool=False)
+                                        needsExecutionTool=False,
+                                        canGetAndSetFMUstate=True,
+                                        canSerializeFMUstate=True)
         built[name] = Path(path)
     return built
 

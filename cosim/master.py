@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 import math
 import shutil
+import tempfile
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -66,20 +67,38 @@ _UNZIPPED = {}
 
 
 def load_fmu(path):
-    """``(model_description, unzip_dir)`` of an FMU file, extracted once per file version."""
+    """``(model_description, unzip_dir)`` of an FMU file, extracted once per file version.
+
+    The archive is unpacked next to the FMU (``.NAME.<mtime>/``), not in a temporary
+    directory, so a long run never loses its binaries to a temp-directory cleaner and later
+    processes reuse the extraction.
+    """
     path = Path(path)
     if not path.is_file():
         raise MasterError(f"FMU file not found: {path}")
-    key = (str(path.resolve()), path.stat().st_mtime_ns)
+    stamp = path.stat().st_mtime_ns
+    key = (str(path.resolve()), stamp)
     if key not in _UNZIPPED:
+        target = path.parent / f".{path.stem}.{stamp}"
         try:
             md = read_model_description(str(path))
-            unzipdir = extract(str(path))
+            if not (target / "modelDescription.xml").is_file():
+                tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.stem}.tmp"))
+                extract(str(path), unzipdir=str(tmp))
+                try:
+                    tmp.rename(target)
+                except OSError:              # another process got there first
+                    shutil.rmtree(tmp, ignore_errors=True)
+                for old in path.parent.glob(f".{path.stem}.[0-9]*"):
+                    if old != target:
+                        shutil.rmtree(old, ignore_errors=True)
+        except MasterError:
+            raise
         except Exception as err:  # fmpy raises several types for a corrupt archive
             raise MasterError(f"cannot read FMU {path}: {err}") from None
         if md.coSimulation is None:
             raise MasterError(f"FMU {path} does not support co-simulation")
-        _UNZIPPED[key] = (md, unzipdir)
+        _UNZIPPED[key] = (md, str(target))
     return _UNZIPPED[key]
 
 

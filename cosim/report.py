@@ -185,6 +185,7 @@ def run_all(out_dir="results", fmu_dir=DEFAULT_DIR, names=None, show_progress=Tr
     for name in names or scenarios.available():
         s = scenarios.load(name)
         out = run_scenario(s, out_dir, fmu_dir=fmu_dir, show_progress=show_progress)
+        out.pop("results")                      # keep the metrics, not the time series
         M[name], S[name], summaries[name] = out["metrics"], s, out
     return M, S, summaries
 

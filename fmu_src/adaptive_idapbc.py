@@ -80,6 +80,31 @@ class AdaptiveIDAPBC(Slave):
         for i, (name, unit, text) in enumerate(_OUTPUTS):
             self.real_output(name, unit, text, lambda i=i: self._outputs()[i])
 
+    internal_state = ("theta_hat", "time", "initialized", "error")
+
+    @property
+    def theta_hat(self):
+        return self._law.theta_hat if self._law is not None else float(self.theta_hat_0)
+
+    @theta_hat.setter
+    def theta_hat(self, value):
+        self._theta_hat_restored = value
+
+    @property
+    def initialized(self):
+        return self._law is not None
+
+    @initialized.setter
+    def initialized(self, value):
+        self._initialized_restored = bool(value)
+
+    def restored(self):
+        self._law = None
+        if self._initialized_restored and self.error is None:
+            self._law = self._build()
+            self._law.theta_hat = float(self._theta_hat_restored)
+        self._out = None
+
     def _set_input(self, i, value):
         self.inputs[i] = value
         self._out = None

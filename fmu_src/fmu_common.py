@@ -62,6 +62,28 @@ class Slave(Fmi2Slave):
         self.error = message
         self.log(f"{self.modelName}: {message}", Fmi2Status.error)
 
+    #: Attribute names of the internal state saved by fmi2GetFMUstate besides the variables.
+    internal_state = ()
+
+    def _get_fmu_state(self):
+        """Variables and internal state (pythonfmu saves registered variables only)."""
+        state = {v.name: v.getter() for v in self.vars.values() if v.setter is not None}
+        for name in self.internal_state:
+            state["_" + name] = getattr(self, name)
+        return state
+
+    def _set_fmu_state(self, state):
+        by_name = {v.name: v for v in self.vars.values()}
+        for name, value in state.items():
+            if name.startswith("_"):
+                setattr(self, name[1:], value)
+            else:
+                by_name[name].setter(value)
+        self.restored()
+
+    def restored(self):
+        """Rebuild what is derived from parameters after a state was restored."""
+
     def step_refused(self):
         """True (after logging why) when the instance must not step."""
         if self.error is not None:

@@ -77,6 +77,15 @@ class IWIPPlant(Slave):
         self.real_output("H", "J", "true total energy of the plant",
                          lambda: energy(self._state(), self._parameters()))
 
+    internal_state = ("x", "error")
+
+    def restored(self):
+        self.x = tuple(self.x) if self.x is not None else None
+        if self.x is not None and self.error is None:
+            self._params = None
+            self._params = self._parameters()
+            self._integrator = Integrator(self._params)
+
     def _parameters(self):
         if self._params is not None:
             return self._params

@@ -1,0 +1,92 @@
+"""FMU state: fmi2GetFMUstate/SetFMUstate and serialization roll a closed loop back exactly."""
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from cosim import scenarios
+
+STATE = ("q1", "q2", "p1", "p2")
+
+
+class Loop:
+    """A hand-written Gauss-Seidel loop over the two FMUs with fmpy's FMU2Slave API."""
+
+    def __init__(self, fmus, scenario, run="adaptive"):
+        self.units = {}
+        for key, name, values in (("plant", "IWIPPlant", scenario.plant_parameters()),
+                                  ("ctrl", "AdaptiveIDAPBC", scenario.controller_parameters(run))):
+            md = read_model_description(str(fmus[name]))
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[name])),
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=key)
+            fmu.instantiate()
+            vr = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
+            fmu.setupExperiment(startTime=0.0)
+            for k, v in values.items():
+                ref, typ = vr[k]
+                {"Real": fmu.setReal, "Integer": fmu.setInteger,
+                 "Boolean": fmu.setBoolean}[typ]([ref], [v])
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            self.units[key] = (fmu, {n: r for n, (r, _) in vr.items()})
+        self.t = 0.0
+
+    def step(self, h):
+        (plant, pv), (ctrl, cv) = self.units["plant"], self.units["ctrl"]
+        x = plant.getReal([pv[n] for n in STATE])
+        ctrl.setReal([cv[n] for n in STATE], x)
+        u, th = ctrl.getReal([cv["u"], cv["theta_hat"]])
+        plant.setReal([pv["u"]], [u])
+        plant.doStep(self.t, h)
+        ctrl.doStep(self.t, h)
+        self.t += h
+        return x + [u, th]
+
+    def run(self, n, h=1e-3):
+        return np.array([self.step(h) for _ in range(n)])
+
+    def free(self):
+        for fmu, _ in self.units.values():
+            fmu.terminate()
+            fmu.freeInstance()
+
+
+@pytest.fixture
+def scenario():
+    return scenarios.load("sim2")
+
+
+def test_rollback_reproduces_the_run_exactly(fmus, scenario):
+    loop = Loop(fmus, scenario)
+    try:
+        loop.run(500)
+        saved = {k: fmu.getFMUstate() for k, (fmu, _) in loop.units.items()}
+        t_saved = loop.t
+        first = loop.run(700)
+        for k, (fmu, _) in loop.units.items():
+            fmu.setFMUstate(saved[k])
+        loop.t = t_saved
+        again = loop.run(700)
+        np.testing.assert_array_equal(first, again)
+        assert abs(first[-1, 5]) > 0.05                  # theta_hat moved (0.073): it was restored
+    finally:
+        loop.free()
+
+
+def test_serialized_state_restores_in_a_fresh_instance(fmus, scenario):
+    loop = Loop(fmus, scenario)
+    try:
+        loop.run(800)
+        blobs = {k: fmu.serializeFMUstate(fmu.getFMUstate()) for k, (fmu, _) in loop.units.items()}
+        t_saved = loop.t
+        reference = loop.run(400)
+    finally:
+        loop.free()
+    fresh = Loop(fmus, scenarios.load("sim1"), run="standard")     # other parameters on purpose
+    try:
+        for k, (fmu, _) in fresh.units.items():
+            fmu.setFMUstate(fmu.deSerializeFMUstate(blobs[k]))
+        fresh.t = t_saved
+        np.testing.assert_array_equal(fresh.run(400), reference)
+    finally:
+        fresh.free()
