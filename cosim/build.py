@@ -42,7 +42,21 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None):
                                         canGetAndSetFMUstate=True,
                                         canSerializeFMUstate=True)
         built[name] = Path(path)
+        _check_binary(built[name])
     return built
+
+
+def _check_binary(path):
+    """Refuse an FMU that lacks the shared library for this platform."""
+    import zipfile
+
+    from fmpy import platform, sharedLibraryExtension
+
+    with zipfile.ZipFile(path) as z:
+        wanted = f"binaries/{platform}/{path.stem}{sharedLibraryExtension}"
+        if wanted not in z.namelist():
+            raise RuntimeError(f"{path} was built without {wanted}; is pythonfmu installed "
+                               "with its binaries?")
 
 
 def ensure_fmus(out_dir=DEFAULT_DIR):

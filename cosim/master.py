@@ -73,11 +73,11 @@ def load_fmu(path):
     directory, so a long run never loses its binaries to a temp-directory cleaner and later
     processes reuse the extraction.
     """
-    path = Path(path)
+    path = Path(path).resolve()
     if not path.is_file():
         raise MasterError(f"FMU file not found: {path}")
     stamp = path.stat().st_mtime_ns
-    key = (str(path.resolve()), stamp)
+    key = (str(path), stamp)
     if key not in _UNZIPPED:
         target = path.parent / f".{path.stem}.{stamp}"
         try:

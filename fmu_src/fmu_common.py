@@ -57,6 +57,28 @@ class Slave(Fmi2Slave):
 
     error = None
 
+    # Fast paths for the calls made every communication step (the C wrapper calls these).
+    def get_real(self, vrs):
+        getters = self.__dict__.get("_real_getters")
+        if getters is None:
+            getters = self._real_getters = {vr: v.getter for vr, v in self.vars.items()
+                                            if isinstance(v, _Real)}
+        try:
+            return [getters[vr]() for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)        # raises the TypeError naming the culprit
+
+    def set_real(self, vrs, values):
+        setters = self.__dict__.get("_real_setters")
+        if setters is None:
+            setters = self._real_setters = {vr: v.setter for vr, v in self.vars.items()
+                                            if isinstance(v, _Real)}
+        try:
+            for vr, value in zip(vrs, values):
+                setters[vr](value)
+        except (KeyError, TypeError):
+            super().set_real(vrs, values)
+
     def refuse(self, message):
         """Log ``message`` with status error and refuse all further steps."""
         self.error = message

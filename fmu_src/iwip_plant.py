@@ -34,6 +34,11 @@ _STATE = (("q1", "rad", "pendulum angle from upright, q1 = theta1"),
           ("p1", "kg.m2/s", "generalised momentum p1 (p = M qdot)"),
           ("p2", "kg.m2/s", "generalised momentum p2 (p = M qdot)"))
 _INITIAL = {"q1": 0.2, "q2": 0.0, "p1": 0.0, "p2": 0.0}
+_OUTPUTS = _STATE + (("theta1", "rad", "pendulum angle from upright"),
+                     ("theta2", "rad", "wheel angle relative to the pendulum"),
+                     ("dq1", "rad/s", "pendulum angular velocity qdot1"),
+                     ("dq2", "rad/s", "absolute wheel angular velocity qdot2"),
+                     ("H", "J", "true total energy of the plant"))
 
 
 #: Largest state magnitude accepted (rad, kg.m2/s); beyond it the run has blown up.
@@ -63,23 +68,28 @@ class IWIPPlant(Slave):
         self.x = None            # state after initialisation; None means "initial values"
         self._integrator = None
         self._params = None
+        self._out = None
         self.real_input("u", "N.m", "wheel motor torque",
                         lambda: self.u, lambda v: setattr(self, "u", v))
-        for i, (name, unit, text) in enumerate(_STATE):
-            self.real_output(name, unit, text, lambda i=i: self._state()[i])
-        self.real_output("theta1", "rad", "pendulum angle from upright", lambda: self._state()[0])
-        self.real_output("theta2", "rad", "wheel angle relative to the pendulum",
-                         lambda: self._state()[1] - self._state()[0])
-        self.real_output("dq1", "rad/s", "pendulum angular velocity qdot1",
-                         lambda: velocities(self._state(), self._parameters())[0])
-        self.real_output("dq2", "rad/s", "absolute wheel angular velocity qdot2",
-                         lambda: velocities(self._state(), self._parameters())[1])
-        self.real_output("H", "J", "true total energy of the plant",
-                         lambda: energy(self._state(), self._parameters()))
+        for i, (name, unit, text) in enumerate(_OUTPUTS):
+            self.real_output(name, unit, text, lambda i=i: self._outputs()[i])
+
+    def _outputs(self):
+        """All outputs at once, cached until the state changes."""
+        out = self._out
+        if out is None:
+            x = self._state()
+            params = self._parameters()
+            v1, v2 = velocities(x, params)
+            out = (x[0], x[1], x[2], x[3], x[0], x[1] - x[0], v1, v2, energy(x, params))
+            if self.x is not None:          # before initialisation parameters may change
+                self._out = out
+        return out
 
     internal_state = ("x", "error")
 
     def restored(self):
+        self._out = None
         self.x = tuple(self.x) if self.x is not None else None
         if self.x is not None and self.error is None:
             self._params = None
@@ -109,6 +119,7 @@ class IWIPPlant(Slave):
                 return self.refuse(f"initial value {name} = {value!r} must be finite")
         self._integrator = Integrator(self._params)
         self.x = x0
+        self._out = None
 
     def do_step(self, current_time, step_size):
         if self.step_refused():
@@ -123,4 +134,5 @@ class IWIPPlant(Slave):
                      f"sane range |x| < {MAX_STATE:g}; step refused", Fmi2Status.error)
             return False
         self.x = x
+        self._out = None
         return True
