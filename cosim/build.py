@@ -9,6 +9,8 @@ import plant_model
 
 SRC = Path(fmu_src.__file__).resolve().parent
 SCRIPTS = {"IWIPPlant": SRC / "iwip_plant.py", "AdaptiveIDAPBC": SRC / "adaptive_idapbc.py"}
+#: Benchmark floor: the same interfaces and slave base with no computation.
+NOOP_SCRIPTS = {"NoopPlant": SRC / "noop_plant.py", "NoopController": SRC / "noop_controller.py"}
 DEFAULT_DIR = Path("dist") / "fmu"
 
 
@@ -23,7 +25,7 @@ def fmu_paths(out_dir=DEFAULT_DIR):
     return {name: Path(out_dir) / f"{name}.fmu" for name in SCRIPTS}
 
 
-def build_fmus(out_dir=DEFAULT_DIR, names=None):
+def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=SCRIPTS):
     """Build the FMUs into ``out_dir``; returns ``{name: path}``.
 
     Built with ``needsExecutionTool=false`` (``--no-external-tool``) and with FMU-state
@@ -34,10 +36,11 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None):
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     built = {}
-    for name in names or SCRIPTS:
+    for name in names or scripts:
+        files = project_files() if scripts is SCRIPTS else [SRC / "fmu_common.py"]
         with contextlib.redirect_stdout(io.StringIO()):
-            path = FmuBuilder.build_FMU(SCRIPTS[name], dest=out_dir,
-                                        project_files=project_files(),
+            path = FmuBuilder.build_FMU(scripts[name], dest=out_dir,
+                                        project_files=files,
                                         needsExecutionTool=False,
                                         canGetAndSetFMUstate=True,
                                         canSerializeFMUstate=True)

@@ -1,4 +1,4 @@
-"""Command line: ``idapbc build | list | run | report``.
+"""Command line: ``idapbc build | list | run | report | bench``.
 
 Errors the user can fix (unknown scenario, bad TOML, bad step, missing FMU) print one line
 and exit with code 2; a run that an FMU stopped exits with code 1 after writing what it has.
@@ -58,6 +58,16 @@ def _cmd_report(args):
     return 0
 
 
+def _cmd_bench(args):
+    from .bench import main as bench_main
+
+    if not args.stop > 0 or args.repeat < 1:
+        raise UsageError("--stop must be > 0 and --repeat >= 1")
+    bench_main(args.out, fmu_dir=args.fmu_dir, stop=args.stop, repeat=args.repeat,
+               accuracy=not args.no_accuracy)
+    return 0
+
+
 class UsageError(Exception):
     """Bad command-line input: one line, exit code 2."""
 
@@ -86,6 +96,13 @@ def parser():
     rep.add_argument("--only", help="comma-separated scenario names (default: all)")
     rep.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
     rep.set_defaults(func=_cmd_report)
+    be = sub.add_parser("bench", help="cost per step against the FMI floor; accuracy against h")
+    be.add_argument("--out", default="results/bench", help="output directory (results/bench)")
+    be.add_argument("--stop", type=float, default=60.0, help="simulated time [s] (60)")
+    be.add_argument("--repeat", type=int, default=3, help="best of N runs (3)")
+    be.add_argument("--no-accuracy", action="store_true", help="skip the step-size study")
+    be.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
+    be.set_defaults(func=_cmd_bench)
     return p
 
 

@@ -14,7 +14,7 @@ recorded at ``t_0 .. t_N``. fmpy loads, instantiates and configures the FMUs
 (``read_model_description``, ``extract``, ``FMU2Slave``, ``apply_start_values``); the step
 loop calls the FMI functions through fmpy's ctypes bindings with preallocated buffers.
 """
-from ctypes import c_double, c_uint
+from ctypes import CFUNCTYPE, POINTER, addressof, c_double, c_int, c_size_t, c_uint, c_void_p, cast
 from dataclasses import dataclass, field
 from pathlib import Path
 import math
@@ -112,6 +112,10 @@ class _Component:
         self.outputs = [v for v in self.md.modelVariables
                         if v.causality == "output" and v.type == "Real"]
         self.out_index = {v.name: i for i, v in enumerate(self.outputs)}
+        # direct feedthrough unless every output declares dependencies without inputs
+        self.feedthrough = any(
+            u.dependencies is None or any(d.causality == "input" for d in u.dependencies)
+            for u in self.md.outputs)
         self.out_vr = (c_uint * len(self.outputs))(*[v.valueReference for v in self.outputs])
         self.out_buf = (c_double * len(self.outputs))()
         self.out_view = np.ctypeslib.as_array(self.out_buf)
@@ -125,6 +129,8 @@ class _Component:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._get = self.fmu._functions["fmi2GetReal"]
+        # the same fmi2GetReal taking the value buffer as an address, for the record buffers
+        self._get_at = _GET_REAL_AT(cast(self._get, c_void_p).value)
         self._set = self.fmu._functions["fmi2SetReal"]
         self._step = self.fmu._functions["fmi2DoStep"]
         self._c = self.fmu.component
@@ -166,27 +172,36 @@ class _Component:
             pass
 
 
+_GET_REAL_AT = CFUNCTYPE(c_int, c_void_p, POINTER(c_uint), c_size_t, c_void_p)
+
+
 class _Link:
     """All connections into one destination component, set with one fmi2SetReal."""
 
     def __init__(self, dst, sources, dst_vrs):
         self.dst = dst
-        self.sources = sources                     # [(component, output index)]
+        groups = {}
+        for i, (src, j) in enumerate(sources):       # [(component, output index)]
+            groups.setdefault(src, []).append((i, j))
+        self.groups = list(groups.items())
         self.n = len(dst_vrs)
         self.vr = (c_uint * self.n)(*dst_vrs)
         self.buf = (c_double * self.n)()
 
     def gather(self):
         buf = self.buf
-        for i, (src, j) in enumerate(self.sources):
-            buf[i] = src.read()[j]
+        for src, pairs in self.groups:
+            values = src.read()
+            for i, j in pairs:
+                buf[i] = values[j]
 
     def apply(self):
         status = self.dst._set(self.dst._c, self.vr, self.n, self.buf)
         if status > _OK_OR_WARNING:
             raise MasterError(f"{self.dst.name}: fmi2SetReal failed with status {status}"
                               f"{self.dst.last_message()}")
-        self.dst.fresh = False
+        if self.dst.feedthrough:
+            self.dst.fresh = False
 
 
 def _split(ref):
@@ -296,63 +311,100 @@ class CoSimulation:
 
     # -- time loop -------------------------------------------------------------------------
     def _loop(self, comps, links, start, step, n, progress, stop_when):
-        records = {name: np.empty((n + 1, len(c.outputs))) for name, c in comps.items()}
-        times = np.empty(n + 1)
-        comp_list = list(comps.items())
-        jacobi = self.order == JACOBI
+        # One flat loop over ctypes handles: outputs are read straight into per-component
+        # record buffers (row k at communication point t_k) and connections copy from there.
+        clist = list(comps.values())
+        where = {c.name: i for i, c in enumerate(clist)}
+        m = len(clist)
+        nout = [len(c.outputs) for c in clist]
+        recs = [(c_double * max(1, no * (n + 1)))() for no in nout]
+        gets, handles = [c._get_at for c in clist], [c._c for c in clist]
+        addr = [addressof(r) for r in recs]
+        ovrs, dosteps = [c.out_vr for c in clist], [c._step for c in clist]
+        feed = [c.feedthrough for c in clist]
+        specs = [(where[link.dst.name], [(where[s.name], pairs) for s, pairs in link.groups],
+                  link.dst._set, link.dst._c, link.vr, link.n, link.buf) for link in links]
         watch = None
         if stop_when is not None:
             w_comp, w_var, w_limit = stop_when
             if w_comp not in comps or w_var not in comps[w_comp].out_index:
                 raise MasterError(f"stop condition names unknown output {w_comp}.{w_var}")
-            watch = (records[w_comp], comps[w_comp].out_index[w_var], float(w_limit))
+            wi = where[w_comp]
+            watch = (recs[wi], nout[wi], comps[w_comp].out_index[w_var], float(w_limit))
+        jacobi = self.order == JACOBI
         report = max(1, n // 100)
         status, message, k = "ok", "", 0
+
+        def fail(i, what, st):
+            c = clist[i]
+            raise MasterError(f"{c.name}: {what} failed with status {st}{c.last_message()}")
+
         try:
             for k in range(n + 1):
                 t = start + k * step
+                fresh = [False] * m
                 if jacobi:
-                    for c in comps.values():
-                        c.read()
-                    for link in links:
-                        link.gather()
-                    for name, c in comp_list:
-                        records[name][k] = c.out_view
-                    for link in links:
-                        link.apply()
+                    for i in range(m):
+                        st = gets[i](handles[i], ovrs[i], nout[i], addr[i] + 8 * k * nout[i])
+                        if st > 1:
+                            fail(i, "fmi2GetReal", st)
+                for d, groups, setf, dh, vr, nvr, buf in specs:
+                    for si, pairs in groups:
+                        base = k * nout[si]
+                        if not (jacobi or fresh[si]):
+                            st = gets[si](handles[si], ovrs[si], nout[si], addr[si] + 8 * base)
+                            if st > 1:
+                                fail(si, "fmi2GetReal", st)
+                            fresh[si] = True
+                        r = recs[si]
+                        for i, j in pairs:
+                            buf[i] = r[base + j]
+                    if not jacobi:
+                        st = setf(dh, vr, nvr, buf)
+                        if st > 1:
+                            fail(d, "fmi2SetReal", st)
+                        if feed[d]:
+                            fresh[d] = False
+                if jacobi:
+                    for d, groups, setf, dh, vr, nvr, buf in specs:
+                        st = setf(dh, vr, nvr, buf)
+                        if st > 1:
+                            fail(d, "fmi2SetReal", st)
                 else:
-                    for link in links:
-                        link.gather()
-                        link.apply()
-                    for name, c in comp_list:
-                        c.read()
-                        records[name][k] = c.out_view
-                times[k] = t
+                    for i in range(m):
+                        if not fresh[i]:
+                            st = gets[i](handles[i], ovrs[i], nout[i], addr[i] + 8 * k * nout[i])
+                            if st > 1:
+                                fail(i, "fmi2GetReal", st)
                 if watch is not None:
-                    value = watch[0][k, watch[1]]
-                    if not abs(value) <= watch[2]:
+                    value = watch[0][k * watch[1] + watch[2]]
+                    if not abs(value) <= watch[3]:
                         status = "stopped"
                         message = (f"{stop_when[0]}.{stop_when[1]} = {value:.6g} exceeded "
-                                   f"{watch[2]:.6g} at t = {t:.6g} s")
+                                   f"{watch[3]:.6g} at t = {t:.6g} s")
                         k += 1
                         break
                 if k == n:
                     k += 1
                     break
-                for c in comps.values():
-                    c.do_step(t, step)
+                for i in range(m):
+                    st = dosteps[i](handles[i], t, step, 1)
+                    if st > 1:
+                        fail(i, f"fmi2DoStep at t = {t:.6g} s", st)
                 if progress is not None and k % report == 0:
                     progress(k, n)
         except MasterError as err:
             status, message = "error", str(err)
         if progress is not None:
             progress(n, n)
+        times = start + np.arange(k) * step
         outputs = {}
-        for name, c in comp_list:
+        for i, c in enumerate(clist):
+            rows = np.ctypeslib.as_array(recs[i])[:k * nout[i]].reshape(k, nout[i])
             dtype = [("time", float)] + [(v.name, float) for v in c.outputs]
             arr = np.zeros(k, dtype=dtype)
-            arr["time"] = times[:k]
-            for i, v in enumerate(c.outputs):
-                arr[v.name] = records[name][:k, i]
-            outputs[name] = arr
+            arr["time"] = times
+            for j, v in enumerate(c.outputs):
+                arr[v.name] = rows[:, j]
+            outputs[c.name] = arr
         return RunResult(outputs=outputs, status=status, message=message, steps=max(k - 1, 0))

@@ -73,3 +73,32 @@ def zero_order_hold(scenario, run, stop=None, step=None):
         x = sol.y[:, -1]
     law_for_u = make_law(scenario, run)
     return _table(np.arange(n + 1) * step, z, law_for_u)
+
+
+def direct_loop(scenario, run, stop=None, step=None):
+    """The co-simulation's computation without FMI: the FMUs' own integrator and law called
+    in a Python loop in Gauss-Seidel order. Returns the table of :func:`continuous`."""
+    from plant_model import Integrator
+
+    stop = scenario.stop if stop is None else stop
+    step = scenario.step if step is None else step
+    law, params = make_law(scenario, run), scenario.plant_model_parameters()
+    integ = Integrator(params)
+    n = int(round(stop / step))
+    z = np.zeros((6, n + 1))
+    x = tuple(float(v) for v in scenario.initial_state())
+    t0 = 0.0
+    for k in range(n + 1):
+        t = t0 + k * step
+        u = law.outputs(t, *x)[0]
+        z[0, k], z[1, k], z[2, k], z[3, k] = x
+        z[4, k], z[5, k] = law.theta_hat, u
+        if k == n:
+            break
+        law.advance(t, step, *x)
+        x = integ.step(t, x, u, step)
+    out = np.zeros(n + 1, dtype=[("time", float)] + [(f, float) for f in FIELDS])
+    out["time"] = np.arange(n + 1) * step
+    for i, f in enumerate(FIELDS):
+        out[f] = z[i]
+    return out

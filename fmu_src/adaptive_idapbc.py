@@ -70,15 +70,10 @@ class AdaptiveIDAPBC(Slave):
         self.parameter("K", "1", "adaptation gain K > 0 (thesis 3.4, 3.24)")
         self.parameter("theta_hat_0", "1", "initial estimate theta_hat(0)")
         self.parameter("w", "rad/s", "frequency of the sin(w t) regressor")
-        self.inputs = [0.0, 0.0, 0.0, 0.0]
         self.time = 0.0
         self._law = None
-        self._out = None
-        for i, (name, unit, text) in enumerate(_INPUTS):
-            self.real_input(name, unit, text, lambda i=i: self.inputs[i],
-                            lambda v, i=i: self._set_input(i, v))
-        for i, (name, unit, text) in enumerate(_OUTPUTS):
-            self.real_output(name, unit, text, lambda i=i: self._outputs()[i])
+        self.real_inputs(_INPUTS)
+        self.real_outputs(_OUTPUTS)
 
     internal_state = ("theta_hat", "time", "initialized", "error")
 
@@ -105,10 +100,6 @@ class AdaptiveIDAPBC(Slave):
             self._law.theta_hat = float(self._theta_hat_restored)
         self._out = None
 
-    def _set_input(self, i, value):
-        self.inputs[i] = value
-        self._out = None
-
     def _build(self):
         nominal = IWIPParameters(**{n: float(getattr(self, n)) for n in PHYSICAL_NAMES})
         nominal.validate()
@@ -128,6 +119,15 @@ class AdaptiveIDAPBC(Slave):
             self._out = law.outputs(self.time, *self.inputs)
         return self._out
 
+    def _refuse_step(self, current_time):
+        """Log why the step at ``current_time`` is refused; returns False (fmi2Discard)."""
+        if not self.step_refused():
+            bad = [f"{name} = {v!r}" for (name, _, _), v in zip(_INPUTS, self.inputs)
+                   if not math.isfinite(v)]
+            self.log(f"AdaptiveIDAPBC: input {', '.join(bad) or 'sum'} at t = "
+                     f"{current_time:.6g} s is not finite; step refused", Fmi2Status.error)
+        return False
+
     def setup_experiment(self, start_time, stop_time, tolerance):
         self.time = start_time
 
@@ -139,14 +139,10 @@ class AdaptiveIDAPBC(Slave):
         self._out = None
 
     def do_step(self, current_time, step_size):
-        if self.step_refused():
-            return False
-        for (name, _, _), value in zip(_INPUTS, self.inputs):
-            if not math.isfinite(value):
-                self.log(f"AdaptiveIDAPBC: input {name} = {value!r} at t = {current_time:.6g} s "
-                         "is not finite; step refused", Fmi2Status.error)
-                return False
-        self._law.advance(current_time, step_size, *self.inputs)
+        x = self.inputs
+        if self.error is not None or not math.isfinite(x[0] + x[1] + x[2] + x[3]):
+            return self._refuse_step(current_time)
+        self._law.advance(current_time, step_size, *x)
         self.time = current_time + step_size
         self._out = None
         return True

@@ -57,27 +57,70 @@ class Slave(Fmi2Slave):
 
     error = None
 
-    # Fast paths for the calls made every communication step (the C wrapper calls these).
+    # Inputs live in the list ``self.inputs`` and outputs come from one tuple computed by
+    # ``self._outputs()`` and cached in ``self._out`` until an input or the state changes;
+    # get_real/set_real serve whole blocks of them without a Python call per variable.
+    _out = None
+    #: False when the outputs do not depend on the inputs (no direct feedthrough).
+    outputs_follow_inputs = True
+
+    def real_inputs(self, spec):
+        """Register Real inputs ``[(name, unit, description)]``, stored in ``self.inputs``."""
+        self.inputs = [0.0] * len(spec)
+        self._input_index = {}
+        for i, (name, unit, text) in enumerate(spec):
+            self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.input,
+                                        variability=Fmi2Variability.continuous,
+                                        description=text, getter=lambda i=i: self.inputs[i],
+                                        setter=lambda v, i=i: self._set_input(i, v)))
+            self._input_index[self.vars[len(self.vars) - 1].value_reference] = i
+
+    def real_outputs(self, spec):
+        """Register Real outputs ``[(name, unit, description)]``, served from ``_outputs()``."""
+        self._output_index = {}
+        for i, (name, unit, text) in enumerate(spec):
+            self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.output,
+                                        variability=Fmi2Variability.continuous,
+                                        initial=Fmi2Initial.exact, description=text,
+                                        getter=lambda i=i: self._outputs()[i]))
+            self._output_index[self.vars[len(self.vars) - 1].value_reference] = i
+
+    def _set_input(self, i, value):
+        self.inputs[i] = value
+        if self.outputs_follow_inputs:
+            self._out = None
+
     def get_real(self, vrs):
-        getters = self.__dict__.get("_real_getters")
-        if getters is None:
-            getters = self._real_getters = {vr: v.getter for vr, v in self.vars.items()
-                                            if isinstance(v, _Real)}
+        index = self._output_index
         try:
-            return [getters[vr]() for vr in vrs]
+            positions = [index[vr] for vr in vrs]
         except KeyError:
-            return super().get_real(vrs)        # raises the TypeError naming the culprit
+            return super().get_real(vrs)        # parameters, inputs; TypeError if not Real
+        out = self._outputs()
+        return [out[j] for j in positions]
 
     def set_real(self, vrs, values):
-        setters = self.__dict__.get("_real_setters")
-        if setters is None:
-            setters = self._real_setters = {vr: v.setter for vr, v in self.vars.items()
-                                            if isinstance(v, _Real)}
+        index, inputs = self._input_index, self.inputs
         try:
-            for vr, value in zip(vrs, values):
-                setters[vr](value)
-        except (KeyError, TypeError):
+            positions = [index[vr] for vr in vrs]
+        except KeyError:
+            positions = None
+        if positions is None:                   # parameters: outputs may depend on them
             super().set_real(vrs, values)
+        else:
+            for j, value in zip(positions, values):
+                inputs[j] = value
+            if not self.outputs_follow_inputs:
+                return
+        self._out = None
+
+    def set_integer(self, vrs, values):
+        super().set_integer(vrs, values)
+        self._out = None
+
+    def set_boolean(self, vrs, values):
+        super().set_boolean(vrs, values)
+        self._out = None
 
     def refuse(self, message):
         """Log ``message`` with status error and refuse all further steps."""
@@ -124,6 +167,12 @@ class Slave(Fmi2Slave):
             children = list(root)
             index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
             root.insert(index, defs)
+        # output dependencies: on the inputs (direct feedthrough) or on none of them
+        inputs = [str(i + 1) for i, v in enumerate(self.vars.values())
+                  if v.causality == Fmi2Causality.input]
+        deps = " ".join(inputs) if self.outputs_follow_inputs else ""
+        for unknown in root.iter("Unknown"):
+            unknown.set("dependencies", deps)
         return root
 
     def parameter(self, name, unit, description, kind=Real, **kwargs):
@@ -133,17 +182,6 @@ class Slave(Fmi2Slave):
                                     variability=Fmi2Variability.fixed,
                                     initial=Fmi2Initial.exact, description=description,
                                     **extra, **kwargs))
-
-    def real_input(self, name, unit, description, getter, setter):
-        self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.input,
-                                    variability=Fmi2Variability.continuous,
-                                    description=description, getter=getter, setter=setter))
-
-    def real_output(self, name, unit, description, getter):
-        self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.output,
-                                    variability=Fmi2Variability.continuous,
-                                    initial=Fmi2Initial.exact, description=description,
-                                    getter=getter))
 
 
 __all__ = ["Boolean", "Integer", "Real", "Slave"]

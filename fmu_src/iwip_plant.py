@@ -48,6 +48,8 @@ MAX_STATE = 1e8
 class IWIPPlant(Slave):
     """Inertia wheel inverted pendulum in port-Hamiltonian form (design.md sections 2, 6)."""
 
+    outputs_follow_inputs = False       # the outputs are the state: u acts through do_step
+
     author = "adaptive-idapbc project"
     description = ("Inertia wheel inverted pendulum (port-Hamiltonian, thesis eq. 4.3) with "
                    "friction, matched input disturbance and inertia/potential uncertainty")
@@ -64,26 +66,25 @@ class IWIPPlant(Slave):
         for name, unit, text in _STATE:
             setattr(self, name + "_0", _INITIAL[name])
             self.parameter(name + "_0", unit, "initial value of " + name)
-        self.u = 0.0
         self.x = None            # state after initialisation; None means "initial values"
         self._integrator = None
         self._params = None
-        self._out = None
-        self.real_input("u", "N.m", "wheel motor torque",
-                        lambda: self.u, lambda v: setattr(self, "u", v))
-        for i, (name, unit, text) in enumerate(_OUTPUTS):
-            self.real_output(name, unit, text, lambda i=i: self._outputs()[i])
+        self.real_inputs((("u", "N.m", "wheel motor torque"),))
+        self.real_outputs(_OUTPUTS)
 
     def _outputs(self):
         """All outputs at once, cached until the state changes."""
         out = self._out
         if out is None:
-            x = self._state()
-            params = self._parameters()
-            v1, v2 = velocities(x, params)
-            out = (x[0], x[1], x[2], x[3], x[0], x[1] - x[0], v1, v2, energy(x, params))
-            if self.x is not None:          # before initialisation parameters may change
-                self._out = out
+            x = self.x
+            if x is None:                   # before initialisation parameters may change
+                x, params = self._state(), self._parameters()
+                v1, v2 = velocities(x, params)
+                return (x[0], x[1], x[2], x[3], x[0], x[1] - x[0], v1, v2, energy(x, params))
+            integ = self._integrator
+            v1, v2 = integ.velocities(x)
+            out = self._out = (x[0], x[1], x[2], x[3], x[0], x[1] - x[0], v1, v2,
+                               integ.energy(x))
         return out
 
     internal_state = ("x", "error")
@@ -122,16 +123,16 @@ class IWIPPlant(Slave):
         self._out = None
 
     def do_step(self, current_time, step_size):
-        if self.step_refused():
+        u = self.inputs[0]
+        if self.error is not None or not math.isfinite(u):
+            if not self.step_refused():
+                self.log(f"IWIPPlant: input u = {u!r} at t = {current_time:.6g} s is not "
+                         "finite; step refused", Fmi2Status.error)
             return False
-        if not math.isfinite(self.u):
-            self.log(f"IWIPPlant: input u = {self.u!r} at t = {current_time:.6g} s is not finite; "
-                     "step refused", Fmi2Status.error)
-            return False
-        x = self._integrator.step(current_time, self.x, self.u, step_size)
-        if not all(abs(v) < MAX_STATE for v in x):
+        x = self._integrator.step(current_time, self.x, u, step_size)
+        if not abs(x[0]) + abs(x[1]) + abs(x[2]) + abs(x[3]) < MAX_STATE:    # NaN fails too
             self.log(f"IWIPPlant: state {x} at t = {current_time + step_size:.6g} s left the "
-                     f"sane range |x| < {MAX_STATE:g}; step refused", Fmi2Status.error)
+                     f"sane range sum |x_i| < {MAX_STATE:g}; step refused", Fmi2Status.error)
             return False
         self.x = x
         self._out = None

@@ -13,10 +13,7 @@ import math
 
 def velocities(x, params):
     """Generalised velocities ``qdot = (M^-1 + dM) p`` [rad/s]."""
-    a = 1.0 / params.I1 + params.dM11
-    d = 1.0 / params.I_2 + params.dM22
-    c = params.dM12
-    return (a * x[2] + c * x[3], c * x[2] + d * x[3])
+    return _Coefficients(params).velocities(x)
 
 
 def rhs(t, x, u, params):
@@ -26,9 +23,7 @@ def rhs(t, x, u, params):
 
 def energy(x, params):
     """True total energy ``H_R = p^T (M^-1 + dM) p / 2 + (b g + B)(cos q1 + 1)`` [J]."""
-    v1, v2 = velocities(x, params)
-    kinetic = 0.5 * (x[2] * v1 + x[3] * v2)
-    return kinetic + (params.b * params.g + params.B) * (math.cos(x[0]) + 1.0)
+    return _Coefficients(params).energy(x)
 
 
 def step(t, x, u, h, params, max_substep=1e-3):
@@ -55,6 +50,13 @@ class _Coefficients:
         self.r1, self.r2 = params.r1, params.r2
         self.A, self.w = params.A, params.w
 
+    def velocities(self, x):
+        return (self.a * x[2] + self.c * x[3], self.c * x[2] + self.d * x[3])
+
+    def energy(self, x):
+        v1, v2 = self.velocities(x)
+        return 0.5 * (x[2] * v1 + x[3] * v2) + self.gb * (math.cos(x[0]) + 1.0)
+
     def rhs(self, t, x, u):
         q1, _, p1, p2 = x
         v1 = self.a * p1 + self.c * p2
@@ -70,13 +72,15 @@ class Integrator:
     """Fixed-step RK4 over one communication step with the input held.
 
     Build once per parameter set (the FMU does so at the end of initialisation) and call
-    :meth:`step` every communication step.
+    :meth:`step` every communication step; :meth:`velocities` and :meth:`energy` take the
+    state only.
     """
 
     def __init__(self, params, max_substep=1e-3):
         if not max_substep > 0.0:
             raise ValueError(f"max_substep = {max_substep!r} must be > 0")
         self._k = k = _Coefficients(params)
+        self.velocities, self.energy = k.velocities, k.energy
         rate = max(math.sqrt(abs(k.gb * k.a)), (k.r1 + k.r2) * (abs(k.a) + abs(k.d) + 2 * abs(k.c)))
         self.max_substep = min(max_substep, 0.01 / rate) if rate > 0.0 else max_substep
 

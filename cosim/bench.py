@@ -1,0 +1,168 @@
+"""``idapbc bench``: the cost of the co-simulation against its floors, and its accuracy
+against the communication step. Ratios are taken within one run on one machine.
+
+a. FMI floor: NoopPlant + NoopController (pythonfmu slaves with the same variables and the
+   same slave base as ours, doing nothing) in the same master loop, so the same FMI call
+   pattern: 2 fmi2GetReal, 2 fmi2SetReal, 2 fmi2DoStep per step.
+b. direct loop: the FMUs' own plant integrator and control law in a Python loop (no FMI).
+c. our fmpy co-simulation of sim2 (adaptive), 60 s at h = 1 ms.
+d. the monolithic scipy reference (continuous closed loop, DOP853).
+e. libcosim (libcosimpy) and ecos (ecospy), where installed.
+"""
+import json
+import math
+from pathlib import Path
+import time
+
+import numpy as np
+
+from . import reference, scenarios
+from .build import NOOP_SCRIPTS, build_fmus, ensure_fmus
+from .master import CoSimulation
+from .runner import CONNECTIONS, closed_loop, simulate
+
+STEPS = (1e-2, 5e-3, 1e-3, 5e-4, 1e-4)
+
+
+def best_time(fn, repeat):
+    """Shortest wall time of ``repeat`` calls [s] and the last result."""
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def _external_engines(fmus, scenario, stop, step, repeat):
+    """Timings of external engines, if their Python packages are installed."""
+    rows = {}
+    try:
+        from . import external
+    except ImportError:
+        return rows
+    for name, runner in external.ENGINES.items():
+        if not external.available(name):
+            rows[name] = {"status": "not installed"}
+            continue
+        sec, _ = best_time(lambda: runner(fmus, scenario, "adaptive", stop, step), repeat)
+        rows[name] = {"status": "ok", "seconds": sec}
+    return rows
+
+
+def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=3, log=print):
+    """Measure a-e; returns a dict of seconds, microseconds per step and ratios."""
+    fmus = ensure_fmus(fmu_dir)
+    noop = build_fmus(Path(fmu_dir) / "noop", scripts=NOOP_SCRIPTS)
+    s = scenarios.load("sim2")
+    n = int(round(stop / step))
+    floor = CoSimulation({"plant": noop["NoopPlant"], "controller": noop["NoopController"]},
+                         CONNECTIONS, {})
+    cosim = closed_loop(s, "adaptive", fmus)
+    rows = {}
+    log(f"benchmark: sim2 adaptive, {stop:g} s at h = {step:g} s ({n} steps), best of {repeat}")
+    for key, label, fn in (
+            ("a_floor", "a. FMI floor (no-op FMUs)", lambda: floor.run(stop, step)),
+            ("b_direct", "b. direct Python loop (no FMI)",
+             lambda: reference.direct_loop(s, "adaptive", stop, step)),
+            ("c_cosim", "c. fmpy co-simulation (ours)", lambda: cosim.run(stop, step).merged()),
+            ("d_scipy", "d. monolithic scipy reference",
+             lambda: reference.continuous(s, "adaptive", stop, step))):
+        sec, out = best_time(fn, repeat)
+        rows[key] = {"label": label, "seconds": sec, "us_per_step": sec / n * 1e6}
+        rows[key]["_out"] = out
+        log(f"  {label:<40} {sec:8.3f} s  {sec / n * 1e6:8.2f} us/step")
+    for name, row in _external_engines(fmus, s, stop, step, repeat).items():
+        if row["status"] == "ok":
+            row.update(label=f"e. {name}", us_per_step=row["seconds"] / n * 1e6)
+            log(f"  {row['label']:<40} {row['seconds']:8.3f} s  {row['us_per_step']:8.2f} us/step")
+        else:
+            log(f"  e. {name:<37} {row['status']}")
+        rows["e_" + name] = row
+    c, b = rows["c_cosim"].pop("_out"), rows["b_direct"].pop("_out")
+    for key in ("a_floor", "d_scipy"):
+        rows[key].pop("_out")
+    diff = {f: float(np.max(np.abs(c[f] - b[f])) / max(1.0, float(np.max(np.abs(b[f])))))
+            for f in ("q1", "q2", "p1", "p2", "theta_hat", "u")}
+    result = {
+        "scenario": "sim2", "run": "adaptive", "stop": stop, "step": step, "steps": n,
+        "repeat": repeat, "rows": rows,
+        "ratio_c_over_a": rows["c_cosim"]["seconds"] / rows["a_floor"]["seconds"],
+        "ratio_c_over_b": rows["c_cosim"]["seconds"] / rows["b_direct"]["seconds"],
+        "cosim_vs_direct_max_relative_difference": max(diff.values()),
+        "cosim_vs_direct_by_signal": diff,
+    }
+    log(f"  c/a = {result['ratio_c_over_a']:.2f}   c/b = {result['ratio_c_over_b']:.2f}   "
+        f"max |c - b| / max(1, |b|) = {result['cosim_vs_direct_max_relative_difference']:.1e}")
+    return result
+
+
+def accuracy_study(fmu_dir="dist/fmu", names=("sim2", "sim3"), steps=STEPS, stop=20.0,
+                   log=print):
+    """Error of the co-simulation against the continuous reference for each step size.
+
+    Returns ``{name: {"h": [...], "q1": [...], "theta_hat": [...], "order_q1": ...}}`` with the
+    max |q1 - q1_ref| over the run and the final theta_hat error; the observed order is the
+    least-squares slope of log(error) against log(h).
+    """
+    fmus = ensure_fmus(fmu_dir)
+    out = {}
+    fine = min(steps)
+    for name in names:
+        s = scenarios.load(name)
+        ref = reference.continuous(s, "adaptive", stop=stop, step=fine)
+        rows = {"h": [], "q1": [], "theta_hat": []}
+        for h in steps:
+            data, _ = simulate(s, "adaptive", fmus, step=h, stop=stop)
+            stride = int(round(h / fine))
+            rows["h"].append(h)
+            rows["q1"].append(float(np.max(np.abs(data["q1"] - ref["q1"][::stride]))))
+            rows["theta_hat"].append(float(abs(data["theta_hat"][-1] - ref["theta_hat"][-1])))
+            log(f"  {name} h = {h:g}: max|q1 err| = {rows['q1'][-1]:.3e}, "
+                f"theta_hat err = {rows['theta_hat'][-1]:.3e}")
+        for key in ("q1", "theta_hat"):
+            rows["order_" + key] = float(np.polyfit(np.log(rows["h"]), np.log(rows[key]), 1)[0])
+        out[name] = rows
+    return out
+
+
+def accuracy_figure(study, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for name, rows in study.items():
+        axes[0].loglog(rows["h"], rows["q1"], "o-", label=f"{name} (order {rows['order_q1']:.2f})")
+        axes[1].loglog(rows["h"], rows["theta_hat"], "s-",
+                       label=f"{name} (order {rows['order_theta_hat']:.2f})")
+    axes[0].set_ylabel(r"max $|q_1 - q_{1,ref}|$ [rad]")
+    axes[1].set_ylabel(r"$|\hat\theta(T) - \hat\theta_{ref}(T)|$")
+    for ax in axes:
+        ax.set_xlabel("communication step h [s]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Co-simulation (Gauss-Seidel, ZOH) against the continuous reference, 20 s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(out_dir="results/bench", fmu_dir="dist/fmu", stop=60.0, repeat=3, accuracy=True,
+         log=print):
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result = run_benchmark(fmu_dir, stop=stop, repeat=repeat, log=log)
+    if accuracy:
+        log("accuracy against the step size (continuous reference, 20 s):")
+        study = accuracy_study(fmu_dir, log=log)
+        result["accuracy"] = study
+        accuracy_figure(study, out_dir / "accuracy.png")
+    from .results import write_json
+
+    write_json(out_dir / "bench.json", result)
+    log(f"wrote {out_dir / 'bench.json'}" + (f" and {out_dir / 'accuracy.png'}" if accuracy
+                                             else ""))
+    return result

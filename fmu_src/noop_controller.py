@@ -1,0 +1,29 @@
+"""NoopController: the AdaptiveIDAPBC interface with no law, a benchmark floor.
+
+Built on the same slave base as AdaptiveIDAPBC (fmu_common.Slave).
+"""
+from fmu_common import Slave
+
+INPUTS = tuple((n, "1", f"no-op input {n}") for n in ("q1", "q2", "p1", "p2"))
+OUTPUTS = tuple((n, "1", f"no-op output {n}") for n in
+                ("u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd"))
+
+
+class NoopController(Slave):
+    """The controller's four inputs and six outputs (outputs echo nothing), no computation."""
+
+    description = "benchmark floor: AdaptiveIDAPBC's inputs and outputs, no computation"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.real_inputs(INPUTS)
+        self.real_outputs(OUTPUTS)
+
+    def _outputs(self):
+        out = self._out
+        if out is None:
+            out = self._out = (0.0,) * 6
+        return out
+
+    def do_step(self, current_time, step_size):
+        return True
