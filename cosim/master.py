@@ -102,6 +102,23 @@ def load_fmu(path):
     return _UNZIPPED[key]
 
 
+def release(fmu):
+    """Free an fmpy FMU instance but keep its shared library loaded.
+
+    fmpy's ``freeInstance`` also unloads the library (dlclose). A pythonfmu FMU lives inside
+    this interpreter, and objects it created can still be collected after the unload, which
+    crashes the process (seen in the property-based tests); keeping the library mapped is safe.
+    """
+    try:
+        fmu.fmi2FreeInstance(fmu.component)
+    except Exception:
+        pass
+    _KEEP_LOADED.append(fmu.dll)
+
+
+_KEEP_LOADED = []
+
+
 class _Component:
     """One instantiated FMU with preallocated buffers for its outputs."""
 
@@ -166,10 +183,7 @@ class _Component:
             self.fmu.terminate()
         except Exception:
             pass
-        try:
-            self.fmu.freeInstance()
-        except Exception:
-            pass
+        release(self.fmu)
 
 
 _GET_REAL_AT = CFUNCTYPE(c_int, c_void_p, POINTER(c_uint), c_size_t, c_void_p)

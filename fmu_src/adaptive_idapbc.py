@@ -109,15 +109,24 @@ class AdaptiveIDAPBC(Slave):
                     adaptive=bool(self.adaptive))
 
     def _outputs(self):
-        if self._out is None:
+        out = self._out
+        if out is None:
             law = self._law
-            if law is None:                  # before initialisation ends: a preview
-                try:
+            if law is None:
+                if self.error is not None:   # refused at initialisation: fail-safe zeros
+                    return _ZEROS
+                try:                         # before initialisation ends: a preview
                     law = self._build()
                 except (ParameterError, DesignError, ValueError):
                     return _ZEROS
-            self._out = law.outputs(self.time, *self.inputs)
-        return self._out
+            out = law.outputs(self.time, *self.inputs)
+            if not math.isfinite(sum(out)):  # never hand out NaN: zero torque, logged
+                self.log("AdaptiveIDAPBC: outputs not finite for inputs "
+                         f"{self.inputs}; u = 0 until the inputs are finite again",
+                         Fmi2Status.error)
+                out = _ZEROS
+            self._out = out
+        return out
 
     def _refuse_step(self, current_time):
         """Log why the step at ``current_time`` is refused; returns False (fmi2Discard)."""

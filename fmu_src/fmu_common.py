@@ -2,6 +2,7 @@
 
 Runs inside the FMUs (standard library and pythonfmu only).
 """
+import math
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer
@@ -51,8 +52,10 @@ class Slave(Fmi2Slave):
     """Fmi2Slave that writes UnitDefinitions and offers one-line variable registration.
 
     A refused configuration is logged with status error (naming the parameter and the rule)
-    and every later step is refused. pythonfmu turns a Python exception into fmi2Fatal and
-    drops queued log messages, so the slaves log and refuse instead of raising.
+    and every later step is refused (fmi2Discard). pythonfmu turns a Python exception into
+    fmi2Fatal, drops the queued log messages and, after many such exceptions, corrupted the
+    interpreter in our property-based tests, so no slave callback raises: they log and
+    refuse instead.
     """
 
     error = None
@@ -110,9 +113,18 @@ class Slave(Fmi2Slave):
         else:
             for j, value in zip(positions, values):
                 inputs[j] = value
+            if not math.isfinite(sum(values)):
+                self._log_bad_inputs()
             if not self.outputs_follow_inputs:
                 return
         self._out = None
+
+    def _log_bad_inputs(self):
+        names = [v.name for v in self.vars.values() if v.causality == Fmi2Causality.input]
+        bad = [f"{n} = {x!r}" for n, x in zip(names, self.inputs) if not math.isfinite(x)]
+        self.log(f"{self.modelName}: input {', '.join(bad) or '(sum)'} is not finite: "
+                 "the next step is refused",
+                 Fmi2Status.error)
 
     def set_integer(self, vrs, values):
         super().set_integer(vrs, values)

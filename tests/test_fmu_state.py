@@ -4,6 +4,8 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from cosim.master import release
+
 from cosim import scenarios
 
 STATE = ("q1", "q2", "p1", "p2")
@@ -48,7 +50,7 @@ class Loop:
     def free(self):
         for fmu, _ in self.units.values():
             fmu.terminate()
-            fmu.freeInstance()
+            release(fmu)
 
 
 @pytest.fixture

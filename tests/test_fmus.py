@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
+
+from cosim.master import release
 from fmpy.validation import validate_fmu
 
 from controller import AdaptiveIDAPBC as Law, IDAPBCDesign
@@ -107,4 +109,4 @@ def test_controller_has_direct_feedthrough(fmus):
         assert u == pytest.approx(d.u_ida(*x) + ua, rel=1e-14)
     finally:
         fmu.terminate()
-        fmu.freeInstance()
+        release(fmu)
