@@ -3,6 +3,11 @@ from pathlib import Path
 import contextlib
 import io
 
+# Import the installed pythonfmu before any FMU runs in this process: each FMU puts its
+# resources/ (with an embedded copy of pythonfmu, without the binaries) on sys.path, and a
+# builder imported from that copy writes FMUs without binaries.
+from pythonfmu.builder import FmuBuilder
+
 import controller
 import fmu_src
 import plant_model
@@ -31,8 +36,6 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=SCRIPTS):
     Built with ``needsExecutionTool=false`` (``--no-external-tool``) and with FMU-state
     support declared, so importers that refuse execution tools accept them.
     """
-    from pythonfmu.builder import FmuBuilder
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     built = {}

@@ -22,6 +22,7 @@ import shutil
 import tempfile
 
 import numpy as np
+import pythonfmu.builder  # noqa: F401  the installed package wins over copies inside FMUs
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
