@@ -1,4 +1,4 @@
-"""Command line: ``idapbc build | list | run | report | bench``.
+"""Command line: ``idapbc build | list | run | report | bench | sweep``.
 
 Errors the user can fix (unknown scenario, bad TOML, bad step, missing FMU) print one line
 and exit with code 2; a run that an FMU stopped exits with code 1 after writing what it has.
@@ -10,6 +10,7 @@ from . import metrics as metrics_mod
 from . import scenarios
 from .build import DEFAULT_DIR, build_fmus
 from .master import GAUSS_SEIDEL, JACOBI, MasterError
+from .sweep import SweepError
 
 
 def _cmd_build(args):
@@ -68,6 +69,24 @@ def _cmd_bench(args):
     return 0
 
 
+def _cmd_sweep(args):
+    try:
+        from .sweep import run_sweep
+    except ImportError as err:
+        raise UsageError(f"sweeps need the 'sweep' extra (pip install -e '.[sweep]'): {err}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers} must be >= 1")
+    s = run_sweep(args.spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                  fmu_dir=args.fmu_dir)
+    print(f"{s['spec']}: {s['points']} points, {s['computed']} simulations computed, "
+          f"{s['skipped']} already done, {s['workers']} workers, {s['seconds']:.1f} s"
+          + (f" ({s['tasks_per_second']:.2f} simulations/s)" if s["tasks_per_second"] else ""))
+    for run, counts in s["classes"].items():
+        print(f"  {run:<9} " + "  ".join(f"{c} {n}" for c, n in counts.items() if n))
+    print(f"wrote {s['dir']}/ (results.csv, points.jsonl, summary.json, maps)")
+    return 0
+
+
 class UsageError(Exception):
     """Bad command-line input: one line, exit code 2."""
 
@@ -103,6 +122,13 @@ def parser():
     be.add_argument("--no-accuracy", action="store_true", help="skip the step-size study")
     be.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
     be.set_defaults(func=_cmd_bench)
+    sw = sub.add_parser("sweep", help="parameter sweep or Monte Carlo on dask.distributed")
+    sw.add_argument("spec", help="sweep spec name (r2_K, D11_K, A_K, mc_friction) or TOML path")
+    sw.add_argument("--scheduler", help="address of an existing dask scheduler")
+    sw.add_argument("--workers", type=int, help="LocalCluster processes (default: one per core)")
+    sw.add_argument("--out", help="output directory (results/sweeps/NAME)")
+    sw.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
+    sw.set_defaults(func=_cmd_sweep)
     return p
 
 
@@ -110,7 +136,7 @@ def main(argv=None):
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UsageError, scenarios.ScenarioError, MasterError) as err:
+    except (UsageError, scenarios.ScenarioError, MasterError, SweepError) as err:
         print(f"idapbc: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,0 +1,389 @@
+"""Parameter sweeps and Monte Carlo over the closed loop, distributed with dask.distributed.
+
+A spec (TOML; shipped ones in ``cosim/sweeps/``) names a base scenario and the parameters to
+vary, as ``plant.NAME``, ``controller.NAME`` or ``uncertainty.D11``::
+
+    name = "r2_K"
+    base = "sim3"
+    mode = "grid"                 # or "monte-carlo" with samples = N, seed = S
+    stop = 60.0                   # s
+    runs = ["standard", "adaptive"]
+    [grid]
+    "plant.r2" = { values = [0.0, 0.0012, 0.02] }     # or { start, stop, num }
+    "controller.K" = { values = [2.08e-5, 2.08e-3] }
+    # [monte-carlo]  "plant.r2" = { low = 0.0, high = 0.02 }
+
+Every point is a co-simulation through the FMUs (the FMU files are sent to the workers),
+classified ``converged``, ``bounded``, ``diverged`` or ``fallen`` (|q1| > pi/2, which ends the
+run early). Results are appended to ``points.jsonl`` as they arrive, so a rerun skips what is
+done; a failing point is recorded with its error. The standard law does not use K or
+theta_hat(0), so its runs are shared by all points that differ only in those.
+"""
+from dataclasses import replace
+import hashlib
+import itertools
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import tempfile
+import time
+import tomllib
+
+import numpy as np
+
+from . import scenarios
+
+SWEEP_DIR = Path(__file__).resolve().parent / "sweeps"
+CLASSES = ("converged", "bounded", "diverged", "fallen", "error")
+_ADAPTIVE_ONLY = {"controller.K", "controller.theta_hat_0"}
+
+
+class SweepError(ValueError):
+    """A sweep spec that cannot be read; the message names the culprit."""
+
+
+# -- spec ----------------------------------------------------------------------------------
+def load_spec(name_or_path):
+    """A shipped spec by name or a TOML file by path, checked; returns a dict."""
+    path = Path(name_or_path)
+    if not path.exists():
+        shipped = SWEEP_DIR / f"{name_or_path}.toml"
+        if not shipped.exists():
+            known = ", ".join(sorted(p.stem for p in SWEEP_DIR.glob("*.toml")))
+            raise SweepError(f"unknown sweep spec {name_or_path!r} (shipped: {known})")
+        path = shipped
+    try:
+        spec = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise SweepError(f"malformed sweep spec {path}: {err}") from None
+    spec.setdefault("name", path.stem)
+    mode = spec.get("mode", "grid")
+    if mode not in ("grid", "monte-carlo"):
+        raise SweepError(f"{path}: mode must be 'grid' or 'monte-carlo', not {mode!r}")
+    axes = spec.get(mode)
+    if not axes:
+        raise SweepError(f"{path}: a [{mode}] table with at least one parameter is needed")
+    try:
+        base = scenarios.load(spec.get("base", "sim1"))
+    except scenarios.ScenarioError as err:
+        raise SweepError(f"{path}: base scenario: {err}") from None
+    for key in axes:
+        _apply(base, {key: 0.0})            # raises SweepError for unknown names
+    runs = spec.get("runs", ["standard", "adaptive"])
+    if not runs or set(runs) - {"standard", "adaptive"}:
+        raise SweepError(f"{path}: runs must list 'standard' and/or 'adaptive'")
+    spec.update(mode=mode, runs=list(runs), base_scenario=base, source=str(path))
+    return spec
+
+
+def _apply(scenario, overrides):
+    """A copy of ``scenario`` with ``{"plant.r2": v, ...}`` applied."""
+    plant, ctrl, D11 = dict(scenario.plant), dict(scenario.controller), scenario.D11
+    for key, value in overrides.items():
+        table, _, name = key.partition(".")
+        if table == "plant" and name in scenarios._PLANT_NAMES:
+            plant[name] = value
+        elif table == "controller" and name in scenarios._CONTROLLER_NAMES:
+            ctrl[name] = value
+        elif key == "uncertainty.D11":
+            D11 = value
+        else:
+            raise SweepError(f"unknown sweep parameter {key!r} (use plant.NAME, "
+                             "controller.NAME or uncertainty.D11)")
+    return replace(scenario, plant=plant, controller=ctrl, D11=float(D11))
+
+
+def _axis_values(key, axis):
+    if "values" in axis:
+        return [float(v) for v in axis["values"]]
+    if {"start", "stop", "num"} <= set(axis):
+        return [float(v) for v in np.linspace(axis["start"], axis["stop"], int(axis["num"]))]
+    raise SweepError(f"grid axis {key!r} needs values = [...] or start, stop, num")
+
+
+def points(spec):
+    """The list of ``{parameter: value}`` points of a spec."""
+    axes = spec[spec["mode"]]
+    if spec["mode"] == "grid":
+        keys = list(axes)
+        grids = [_axis_values(k, axes[k]) for k in keys]
+        return [dict(zip(keys, combo)) for combo in itertools.product(*grids)]
+    rng = np.random.default_rng(int(spec.get("seed", 0)))
+    n = int(spec.get("samples", 20))
+    for key, axis in axes.items():
+        if not {"low", "high"} <= set(axis):
+            raise SweepError(f"monte-carlo parameter {key!r} needs low and high")
+    return [{k: float(rng.uniform(a["low"], a["high"])) for k, a in axes.items()}
+            for _ in range(n)]
+
+
+def task_key(run, point, stop, step):
+    """Identity of one simulation; standard runs ignore the adaptive-only parameters."""
+    relevant = {k: v for k, v in sorted(point.items())
+                if run == "adaptive" or k not in _ADAPTIVE_ONLY}
+    text = json.dumps([run, relevant, stop, step], sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+# -- worker side ---------------------------------------------------------------------------
+_WORKER_FMUS = {}
+
+
+def _worker_fmus(blobs):
+    """Write the FMU bytes once per worker process; returns ``{name: path}``."""
+    digest = hashlib.sha1(b"".join(blobs[n] for n in sorted(blobs))).hexdigest()[:12]
+    if digest not in _WORKER_FMUS:
+        root = Path(tempfile.gettempdir()) / f"idapbc-fmu-{os.getpid()}-{digest}"
+        root.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for name, data in blobs.items():
+            p = root / f"{name}.fmu"
+            if not p.exists():
+                tmp = p.with_suffix(".tmp")
+                tmp.write_bytes(data)
+                tmp.replace(p)
+            paths[name] = p
+        _WORKER_FMUS[digest] = paths
+    return _WORKER_FMUS[digest]
+
+
+def classify(m, q10):
+    """converged / bounded / diverged / fallen from the run's metrics."""
+    if m.get("status") == "error":
+        return "error"
+    if m.get("fallen_at") is not None:
+        return "fallen"
+    if m["verdict"] == "converged":
+        return "converged"
+    if not math.isfinite(m["max_abs_q1"]) or m["ultimate_bound_q1"] > abs(q10):
+        return "diverged"               # growing: the tail exceeds the initial angle
+    return "bounded"
+
+
+def evaluate(task, blobs):
+    """Run one point on a worker; never raises (errors are recorded)."""
+    from . import metrics
+    from .runner import simulate
+
+    t0 = time.perf_counter()
+    row = {"key": task["key"], "run": task["run"], **task["point"]}
+    try:
+        s = _apply(task["scenario"], task["point"])
+        s = replace(s, stop=task["stop"], step=task["step"])
+        data, res = simulate(s, task["run"], _worker_fmus(blobs))
+        m = metrics.compute(data, s.true_theta(), res.status)
+        row.update({k: m[k] for k in ("settling_time", "overshoot", "peak_u", "iae_q1",
+                                      "final_theta_hat", "ultimate_bound_q1", "final_q2",
+                                      "fallen_at")})
+        row["class"] = classify(m, s.initial_state()[0])
+        row["error"] = res.message if res.status == "error" else ""
+    except Exception as err:            # a failing point is data, not the end of the sweep
+        row.update({"class": "error", "error": f"{type(err).__name__}: {err}"})
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+# -- driver --------------------------------------------------------------------------------
+def _client(scheduler, workers):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def read_done(path):
+    """Rows already computed (``points.jsonl``), by key."""
+    done = {}
+    if Path(path).exists():
+        for line in Path(path).read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue                    # a line cut by a crash
+            done[row["key"]] = row
+    return done
+
+
+def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir="dist/fmu",
+              show_progress=True, stream=None):
+    """Run a sweep; returns a summary dict (points, tasks computed, points per second)."""
+    from dask.distributed import as_completed
+
+    from .build import ensure_fmus
+    from .runner import Progress
+
+    stream = stream or sys.stderr
+    spec = load_spec(spec_name)
+    out = Path(out_dir or Path("results") / "sweeps" / spec["name"])
+    out.mkdir(parents=True, exist_ok=True)
+    stop = float(spec.get("stop", spec["base_scenario"].stop))
+    step = float(spec.get("step", spec["base_scenario"].step))
+    pts = points(spec)
+    tasks, seen = [], set()
+    for p in pts:
+        for run in spec["runs"]:
+            key = task_key(run, p, stop, step)
+            if key not in seen:
+                seen.add(key)
+                tasks.append({"key": key, "run": run, "point": p, "stop": stop, "step": step,
+                              "scenario": spec["base_scenario"]})
+    log = out / "points.jsonl"
+    done = read_done(log)
+    todo = [t for t in tasks if t["key"] not in done]
+    fmus = ensure_fmus(fmu_dir)
+    blobs = {name: Path(p).read_bytes() for name, p in fmus.items()}
+    t0 = time.perf_counter()
+    if todo:
+        client, cluster = _client(scheduler, workers)
+        try:
+            blob_future = client.scatter(blobs, broadcast=True)
+            futures = client.map(evaluate, todo, blobs=blob_future, pure=False)
+            bar = Progress(f"sweep {spec['name']}", stream) if show_progress else None
+            with open(log, "a") as f:
+                for i, fut in enumerate(as_completed(futures), 1):
+                    row = fut.result()
+                    f.write(json.dumps(row) + "\n")
+                    f.flush()
+                    done[row["key"]] = row
+                    if bar is not None:
+                        bar(i, len(todo))
+            n_workers = len(client.scheduler_info()["workers"])
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    else:
+        n_workers = 0
+    elapsed = time.perf_counter() - t0
+    table = _table(spec, pts, done, stop, step)
+    _write_table(out / "results.csv", table, spec)
+    figures = maps(spec, table, out)
+    summary = {"spec": spec["name"], "points": len(pts), "tasks": len(tasks),
+               "computed": len(todo), "skipped": len(tasks) - len(todo), "workers": n_workers,
+               "seconds": round(elapsed, 3),
+               "tasks_per_second": round(len(todo) / elapsed, 3) if todo else None,
+               "classes": {run: {c: sum(1 for r in table if r["run"] == run and r["class"] == c)
+                                 for c in CLASSES} for run in spec["runs"]},
+               "figures": [str(f) for f in figures], "dir": str(out)}
+    from .results import write_json
+
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def _table(spec, pts, done, stop, step):
+    rows = []
+    for p in pts:
+        for run in spec["runs"]:
+            r = dict(done[task_key(run, p, stop, step)])
+            r.update(p)
+            r["run"] = run
+            rows.append(r)
+    return rows
+
+
+def _write_table(path, rows, spec):
+    from .results import _atomic_write
+
+    params = list(spec[spec["mode"]])
+    cols = ["run"] + params + ["class", "settling_time", "overshoot", "peak_u", "iae_q1",
+                               "final_theta_hat", "ultimate_bound_q1", "final_q2", "fallen_at",
+                               "seconds", "error"]
+
+    def fmt(v):
+        if v is None:
+            return ""
+        if isinstance(v, float):
+            return f"{v:.10g}"
+        text = str(v)
+        return '"' + text.replace('"', "'") + '"' if ("," in text or '"' in text) else text
+
+    def write(f):
+        f.write(",".join(cols) + "\n")
+        for r in rows:
+            f.write(",".join(fmt(r.get(c)) for c in cols) + "\n")
+
+    _atomic_write(path, write)
+
+
+# -- maps ------------------------------------------------------------------------------------
+_COLORS = {"converged": "#2ca02c", "bounded": "#ffbf00", "diverged": "#ff7f0e",
+           "fallen": "#d62728", "error": "#7f7f7f"}
+
+
+def maps(spec, rows, out):
+    """Class maps per controller and the adaptive-minus-standard difference map (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    params = list(spec[spec["mode"]])
+    xk = params[0]
+    yk = params[1] if len(params) > 1 else None
+    files = []
+    code = {c: i for i, c in enumerate(CLASSES)}
+    runs = spec["runs"]
+
+    def grid_axes(key):
+        return sorted({r[key] for r in rows})
+
+    def draw(ax, values_by_point, cmap, vmin, vmax):
+        if spec["mode"] == "grid":
+            xs, ys = grid_axes(xk), grid_axes(yk) if yk else [0.0]
+            img = np.full((len(ys), len(xs)), np.nan)
+            for (x, y), v in values_by_point.items():
+                img[ys.index(y), xs.index(x)] = v
+            ax.imshow(img, origin="lower", cmap=cmap, vmin=vmin, vmax=vmax, aspect="auto")
+            ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs], rotation=45)
+            ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys] if yk else [""])
+        else:
+            pts = list(values_by_point.items())
+            ax.scatter([p[0][0] for p in pts], [p[0][1] for p in pts],
+                       c=[p[1] for p in pts], cmap=cmap, vmin=vmin, vmax=vmax, s=40)
+        ax.set_xlabel(xk)
+        if yk:
+            ax.set_ylabel(yk)
+
+    class_cmap = ListedColormap([_COLORS[c] for c in CLASSES])
+    legend = [Patch(color=_COLORS[c], label=c) for c in CLASSES]
+    by_run = {}
+    for run in runs:
+        vals = {(r[xk], r[yk] if yk else 0.0): code[r["class"]] for r in rows if r["run"] == run}
+        by_run[run] = vals
+        fig, ax = plt.subplots(figsize=(7, 5))
+        draw(ax, vals, class_cmap, -0.5, len(CLASSES) - 0.5)
+        ax.set_title(f"{spec['name']}: {run} IDA-PBC (base {spec.get('base')}, "
+                     f"{spec.get('stop', '')} s)")
+        ax.legend(handles=legend, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))
+        fig.tight_layout()
+        path = out / f"map_{run}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    if set(runs) == {"standard", "adaptive"}:
+        score = {"converged": 2, "bounded": 1, "diverged": 0, "fallen": 0, "error": 0}
+        inv = {v: k for k, v in code.items()}
+        diff = {p: score[inv[by_run["adaptive"][p]]] - score[inv[by_run["standard"][p]]]
+                for p in by_run["adaptive"]}
+        fig, ax = plt.subplots(figsize=(7, 5))
+        draw(ax, diff, "RdYlGn", -2, 2)
+        ax.set_title(f"{spec['name']}: adaptive minus standard (+: adaptive better)")
+        sm = plt.cm.ScalarMappable(cmap="RdYlGn", norm=plt.Normalize(-2, 2))
+        cb = fig.colorbar(sm, ax=ax, ticks=[-2, -1, 0, 1, 2])
+        cb.ax.set_yticklabels(["std conv., adapt. lost", "-1", "same", "+1",
+                               "adapt. conv., std lost"], fontsize=7)
+        fig.tight_layout()
+        path = out / "map_difference.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    return files
