@@ -91,31 +91,38 @@ class Integrator:
         sin = math.sin
         n = max(1, math.ceil(h / self.max_substep - 1e-9))
         dt = h / n
+        half, sixth = 0.5 * dt, dt / 6.0
         q1, q2, p1, p2 = x
         for i in range(n):
             ti = t + i * dt
+            if A:
+                s0, sm, s1 = sin(w * ti), sin(w * (ti + half)), sin(w * (ti + dt))
+            else:
+                s0 = sm = s1 = 0.0
             # stage 1
             v1 = a * p1 + c * p2; v2 = c * p1 + d * p2
-            tau = u + A * sin(w * ti); fr = r2 * (v1 - v2)
-            k1 = (v1, v2, gb * sin(q1) - r1 * v1 - fr - tau, fr + tau)
+            fr = r2 * (v1 - v2); tau = u + A * s0
+            a1, b1 = v1, v2
+            f1 = gb * sin(q1) - r1 * v1 - fr - tau; g1 = fr + tau
             # stage 2
-            hq1 = q1 + 0.5 * dt * k1[0]; hp1 = p1 + 0.5 * dt * k1[2]; hp2 = p2 + 0.5 * dt * k1[3]
+            hp1 = p1 + half * f1; hp2 = p2 + half * g1
             v1 = a * hp1 + c * hp2; v2 = c * hp1 + d * hp2
-            tau = u + A * sin(w * (ti + 0.5 * dt)); fr = r2 * (v1 - v2)
-            k2 = (v1, v2, gb * sin(hq1) - r1 * v1 - fr - tau, fr + tau)
+            fr = r2 * (v1 - v2); tau = u + A * sm
+            a2, b2 = v1, v2
+            f2 = gb * sin(q1 + half * a1) - r1 * v1 - fr - tau; g2 = fr + tau
             # stage 3
-            hq1 = q1 + 0.5 * dt * k2[0]; hp1 = p1 + 0.5 * dt * k2[2]; hp2 = p2 + 0.5 * dt * k2[3]
+            hp1 = p1 + half * f2; hp2 = p2 + half * g2
             v1 = a * hp1 + c * hp2; v2 = c * hp1 + d * hp2
             fr = r2 * (v1 - v2)
-            k3 = (v1, v2, gb * sin(hq1) - r1 * v1 - fr - tau, fr + tau)
+            a3, b3 = v1, v2
+            f3 = gb * sin(q1 + half * a2) - r1 * v1 - fr - tau; g3 = fr + tau
             # stage 4
-            hq1 = q1 + dt * k3[0]; hp1 = p1 + dt * k3[2]; hp2 = p2 + dt * k3[3]
+            hp1 = p1 + dt * f3; hp2 = p2 + dt * g3
             v1 = a * hp1 + c * hp2; v2 = c * hp1 + d * hp2
-            tau = u + A * sin(w * (ti + dt)); fr = r2 * (v1 - v2)
-            k4 = (v1, v2, gb * sin(hq1) - r1 * v1 - fr - tau, fr + tau)
-            s = dt / 6.0
-            q1 += s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            q2 += s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            p1 += s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            p2 += s * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+            fr = r2 * (v1 - v2); tau = u + A * s1
+            f4 = gb * sin(q1 + dt * a3) - r1 * v1 - fr - tau; g4 = fr + tau
+            q1 += sixth * (a1 + 2.0 * (a2 + a3) + v1)
+            q2 += sixth * (b1 + 2.0 * (b2 + b3) + v2)
+            p1 += sixth * (f1 + 2.0 * (f2 + f3) + f4)
+            p2 += sixth * (g1 + 2.0 * (g2 + g3) + g4)
         return (q1, q2, p1, p2)
