@@ -1,4 +1,4 @@
-"""Command line: ``idapbc build | list | run | report | bench | sweep``.
+"""Command line: ``idapbc build | list | run | report | bench | sweep | export-ssp``.
 
 Errors the user can fix (unknown scenario, bad TOML, bad step, missing FMU) print one line
 and exit with code 2; a run that an FMU stopped exits with code 1 after writing what it has.
@@ -87,6 +87,18 @@ def _cmd_sweep(args):
     return 0
 
 
+def _cmd_export_ssp(args):
+    from .build import ensure_fmus
+    from .ssp import export_ssp
+
+    scenario = scenarios.load(args.scenario)
+    path = export_ssp(scenario, args.out, ensure_fmus(args.fmu_dir), run=args.run)
+    print(f"wrote {path} (SystemStructure.ssd, resources/IWIPPlant.fmu, "
+          f"resources/AdaptiveIDAPBC.fmu, resources/{scenario.name}.ssv; parameter set "
+          f"'{scenario.name}')")
+    return 0
+
+
 class UsageError(Exception):
     """Bad command-line input: one line, exit code 2."""
 
@@ -129,6 +141,13 @@ def parser():
     sw.add_argument("--out", help="output directory (results/sweeps/NAME)")
     sw.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
     sw.set_defaults(func=_cmd_sweep)
+    ex = sub.add_parser("export-ssp", help="the closed loop of a scenario as an SSP 1.0 package")
+    ex.add_argument("scenario", help="scenario name or TOML path")
+    ex.add_argument("--out", required=True, help="the .ssp file to write")
+    ex.add_argument("--run", choices=("standard", "adaptive"), default="adaptive",
+                    help="controller configuration in the parameter set (adaptive)")
+    ex.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
+    ex.set_defaults(func=_cmd_export_ssp)
     return p
 
 

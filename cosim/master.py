@@ -242,12 +242,17 @@ class CoSimulation:
         ``apply_start_values`` (the right setter per type); unknown names are an error.
     order : str
         ``"gauss-seidel"`` (default) or ``"jacobi"``.
+    initial_exchange : bool
+        Resolve the connections once in initialization mode (default), so the first step
+        already uses consistent inputs. False keeps the inputs' start values for the first
+        step, as fmpy's ``simulate_ssp`` does.
     """
 
     fmus: dict
     connections: list
     parameters: dict = field(default_factory=dict)
     order: str = GAUSS_SEIDEL
+    initial_exchange: bool = True
 
     def run(self, stop, step, start=0.0, progress=None, stop_when=None):
         """Co-simulate from ``start`` to ``stop`` [s] with communication step ``step`` [s].
@@ -311,9 +316,10 @@ class CoSimulation:
                 c.fmu.enterInitializationMode()
             except Exception as err:
                 raise MasterError(f"{name}: enterInitializationMode failed: {err}") from None
-        for link in links:          # consistent initial inputs, resolved in Gauss-Seidel order
-            link.gather()
-            link.apply()
+        if self.initial_exchange:   # consistent initial inputs, resolved in Gauss-Seidel order
+            for link in links:
+                link.gather()
+                link.apply()
         for name, c in comps.items():
             try:
                 c.fmu.exitInitializationMode()

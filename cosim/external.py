@@ -1,0 +1,216 @@
+"""The closed loop in external FMI engines: libcosim (libcosimpy) and ecos (ecospy).
+
+Both engines couple their FMUs in Jacobi order (every FMU reads the values published at the
+previous communication point), so the controller's u reaches the plant one step late; compare
+them with our master's ``order="jacobi"``. The FMUs run inside this Python process.
+"""
+import importlib.util
+
+import numpy as np
+
+from .runner import CONNECTIONS
+
+RECORD = {"plant": ("q1", "q2", "p1", "p2"), "controller": ("u", "theta_hat", "Hd", "yd")}
+
+
+def available(engine):
+    """True if the engine's Python package is installed and loads."""
+    module = {"libcosim": "libcosimpy", "ecos": "ecospy"}[engine]
+    if importlib.util.find_spec(module) is None:
+        return False
+    try:
+        importlib.import_module(module)
+    except OSError:                 # e.g. ecospy without Debian's libtbb12
+        return False
+    return True
+
+
+def _variables(md):
+    return {v.name: v for v in md.modelVariables}
+
+
+def _table(times, columns):
+    out = np.zeros(len(times), dtype=[("time", float)] + [(k, float) for k in columns])
+    out["time"] = times
+    for k, v in columns.items():
+        out[k] = v
+    return out
+
+
+def run_libcosim(fmus, scenario, run, stop, step):
+    """Co-simulate with libcosim; returns a structured array sampled at every step."""
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    names = {"plant": "IWIPPlant", "controller": "AdaptiveIDAPBC"}
+    params = {"plant": scenario.plant_parameters(),
+              "controller": scenario.controller_parameters(run)}
+    _quiet_libcosim()
+    execution = CosimExecution.from_step_size(int(round(step * 1e9)))
+    index, mds = {}, {}
+    for comp, fmu in names.items():
+        mds[comp] = _variables(read_model_description(str(fmus[fmu])))
+        index[comp] = execution.add_local_slave(
+            CosimLocalSlave(fmu_path=str(fmus[fmu]), instance_name=comp))
+    for comp, values in params.items():
+        for name, value in values.items():
+            v = mds[comp][name]
+            setter = {"Real": execution.real_initial_value,
+                      "Integer": execution.integer_initial_value,
+                      "Boolean": execution.boolean_initial_value}[v.type]
+            if not setter(index[comp], v.valueReference, value):
+                raise RuntimeError(f"libcosim refused {comp}.{name} = {value!r}")
+    for src, dst in CONNECTIONS:
+        (sc, sv), (dc, dv) = src.split("."), dst.split(".")
+        execution.connect_real_variables(index[sc], mds[sc][sv].valueReference,
+                                         index[dc], mds[dc][dv].valueReference)
+    return _libcosim_steps(execution, index, mds, stop, step)
+
+
+def _libcosim_steps(execution, index, mds, stop, step):
+    """Step a libcosim execution, sampling RECORD at every communication point t_1..t_N."""
+    from libcosimpy.CosimObserver import CosimObserver
+
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    n = int(round(stop / step))
+    refs = {comp: [mds[comp][name].valueReference for name in RECORD[comp]] for comp in RECORD}
+    cols = {name: np.zeros(n) for comp in RECORD for name in RECORD[comp]}
+    for k in range(n):                     # libcosim initialises on its first step
+        execution.step(1)
+        for comp, vrs in refs.items():
+            for name, value in zip(RECORD[comp], observer.last_real_values(index[comp], vrs)):
+                cols[name][k] = value
+    return _table(np.arange(1, n + 1) * step, cols)
+
+
+def run_libcosim_ssp(ssp_path, fmus, stop, step):
+    """Load an exported .ssp into libcosim (its own SSP reader) and co-simulate it."""
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+
+    _quiet_libcosim()
+    execution = CosimExecution.from_ssp_file(str(ssp_path), step_size=int(round(step * 1e9)))
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    mds = {comp: _variables(read_model_description(str(fmus[fmu])))
+           for comp, fmu in (("plant", "IWIPPlant"), ("controller", "AdaptiveIDAPBC"))}
+    return _libcosim_steps(execution, index, mds, stop, step)
+
+
+def _quiet_libcosim():
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.ERROR)
+
+
+ENGINES = {"libcosim": run_libcosim}
+
+
+def _typed_parameters(fmus, scenario, run):
+    """``[(component, name, type, value)]`` with each value cast to its FMI type."""
+    from fmpy import read_model_description
+
+    names = {"plant": "IWIPPlant", "controller": "AdaptiveIDAPBC"}
+    params = {"plant": scenario.plant_parameters(),
+              "controller": scenario.controller_parameters(run)}
+    out = []
+    for comp, values in params.items():
+        md = _variables(read_model_description(str(fmus[names[comp]])))
+        for name, value in values.items():
+            typ = md[name].type
+            cast = {"Real": float, "Integer": int, "Boolean": bool}[typ]
+            out.append((comp, name, typ, cast(value)))
+    return out
+
+
+def run_ecos(fmus, scenario, run, stop, step):
+    """Co-simulate with ecos (ecospy); returns a structured array sampled at every step."""
+    from ecospy import EcosSimulation
+    from ecospy.EcosParameterSet import EcosParameterSet
+    from ecospy.EcosSimulationStructure import EcosSimulationStructure
+
+    structure = EcosSimulationStructure()
+    structure.add_model("plant", str(fmus["IWIPPlant"]))
+    structure.add_model("controller", str(fmus["AdaptiveIDAPBC"]))
+    for src, dst in CONNECTIONS:
+        structure.make_real_connection(src.replace(".", "::"), dst.replace(".", "::"))
+    params = EcosParameterSet()
+    for comp, name, typ, value in _typed_parameters(fmus, scenario, run):
+        {"Real": params.add_real, "Integer": params.add_int,
+         "Boolean": params.add_bool}[typ](f"{comp}::{name}", value)
+    structure.add_parameter_set("scenario", params)
+    n = int(round(stop / step))
+    cols = {name: np.zeros(n + 1) for comp in RECORD for name in RECORD[comp]}
+    sim = EcosSimulation(structure=structure, step_size=step)
+    try:
+        sim.init(parameter_set="scenario")
+        for k in range(n + 1):
+            for comp, names in RECORD.items():
+                for name in names:
+                    cols[name][k] = sim.get_real(f"{comp}::{name}")
+            if k < n:
+                sim.step()
+    finally:
+        sim.terminate()
+        sim.free()
+    return _table(np.arange(n + 1) * step, cols)
+
+
+ENGINES["ecos"] = run_ecos
+
+
+def ecos_binary():
+    """Path of ecospy's standalone ``ecos`` command, made executable (wheels drop the bit)."""
+    import os
+    import shutil
+    import stat
+    import tempfile
+    from pathlib import Path
+
+    import ecospy
+
+    src = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    if os.access(src, os.X_OK):
+        return src
+    dst = Path(tempfile.gettempdir()) / f"idapbc-ecos-{src.stat().st_size}" / "ecos"
+    if not dst.exists():
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, dst)
+        dst.chmod(dst.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
+    return dst
+
+
+def libpython():
+    """The interpreter's shared libpython, which a non-Python host must preload."""
+    import os
+    import sysconfig
+
+    return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
+
+
+def run_ecos_cli(ssp_path, stop, step, parameter_set, workdir):
+    """Simulate an .ssp with the standalone ``ecos`` binary (a host that is not Python).
+
+    libpython is preloaded so the pythonfmu FMUs find an interpreter. Returns the structured
+    array read from the CSV ecos writes (six decimals).
+    """
+    import os
+    import subprocess
+    from pathlib import Path
+
+    env = dict(os.environ, LD_PRELOAD=libpython())
+    cmd = [str(ecos_binary()), "simulate", "--path", str(ssp_path), "--stepSize", repr(step),
+           "--stopTime", repr(stop), "--parameterSet", parameter_set, "--noParallel",
+           "-l", "warn"]
+    proc = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"ecos failed ({proc.returncode}): {proc.stderr.strip()[-500:]}")
+    csv = next(Path(workdir).glob("*.csv"))
+    header = [h.strip() for h in csv.read_text().splitlines()[0].split(",")]
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    cols = {}
+    for comp, names in RECORD.items():
+        for name in names:
+            cols[name] = data[:, header.index(f"{comp}::{name}[REAL]")]
+    return _table(data[:, header.index("time")], cols)
