@@ -11,7 +11,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_common import Boolean, Integer, Slave
 from controller import AdaptiveIDAPBC as _Law, DesignError, Gains, IDAPBCDesign
-from plant_model import IWIPParameters, ParameterError, PHYSICAL_NAMES
+from plant_model import IWIPParameters, ParameterError, PHYSICAL_NAMES, from_physical
 
 _PHYSICAL = {
     "m": ("kg", "nominal pendulum mass"), "M": ("kg", "nominal wheel mass"),
@@ -27,10 +27,14 @@ _GAINS = {
     "Kv": ("N.m.s", "damping-injection gain Kv (thesis 2.26)"),
     "K1": ("J/rad2", "shaped-potential gain K1, Vd = a cos q1 + K1/2 beta^2"),
 }
-_INPUTS = (("q1", "rad", "measured pendulum angle q1"),
-           ("q2", "rad", "measured absolute wheel angle q2"),
-           ("p1", "kg.m2/s", "measured momentum p1"),
-           ("p2", "kg.m2/s", "measured momentum p2"))
+_INPUTS = (("q1", "rad", "measured pendulum angle q1 (input_coordinates = 0)"),
+           ("q2", "rad", "measured absolute wheel angle q2 (input_coordinates = 0)"),
+           ("p1", "kg.m2/s", "measured momentum p1 (input_coordinates = 0)"),
+           ("p2", "kg.m2/s", "measured momentum p2 (input_coordinates = 0)"),
+           ("theta1", "rad", "measured pendulum angle from upright (input_coordinates = 1)"),
+           ("theta2", "rad", "measured wheel angle relative to the pendulum (input_coordinates = 1)"),
+           ("dtheta1", "rad/s", "measured pendulum rate (input_coordinates = 1)"),
+           ("dtheta2", "rad/s", "measured wheel rate relative to the pendulum (input_coordinates = 1)"))
 _OUTPUTS = (("u", "N.m", "control torque u = u_ida + u_adapt"),
             ("u_ida", "N.m", "standard IDA-PBC torque (thesis 4.15)"),
             ("u_adapt", "N.m", "adaptive term -Phi theta_hat (thesis 3.2, 3.23)"),
@@ -66,6 +70,10 @@ class AdaptiveIDAPBC(Slave):
         self.phi = 0
         self.parameter("phi", None, "regressor: 0 none, 1 sin(w t), 2 wheel friction "
                        "qdot1 - qdot2, 3 inertia N1 (N2 sin q1 - N3 beta)", kind=Integer)
+        self.input_coordinates = 0
+        self.parameter("input_coordinates", None, "inputs used: 0 q1, q2, p1, p2; 1 theta1, "
+                       "theta2, dtheta1, dtheta2 (converted with the nominal inertia)",
+                       kind=Integer)
         self.K, self.theta_hat_0, self.w = 1.0, 0.0, 1.0
         self.parameter("K", "1", "adaptation gain K > 0 (thesis 3.4, 3.24)")
         self.parameter("theta_hat_0", "1", "initial estimate theta_hat(0)")
@@ -103,6 +111,10 @@ class AdaptiveIDAPBC(Slave):
     def _build(self):
         nominal = IWIPParameters(**{n: float(getattr(self, n)) for n in PHYSICAL_NAMES})
         nominal.validate()
+        if int(self.input_coordinates) not in (0, 1):
+            raise ValueError(f"input_coordinates = {self.input_coordinates!r} must be 0 "
+                             "(q1, q2, p1, p2) or 1 (theta1, theta2, dtheta1, dtheta2)")
+        self._nominal = nominal
         design = IDAPBCDesign(nominal, Gains(**{n: float(getattr(self, n)) for n in _GAINS}))
         return _Law(design, phi=int(self.phi), K=float(self.K),
                     theta_hat_0=float(self.theta_hat_0), w=float(self.w),
@@ -119,20 +131,31 @@ class AdaptiveIDAPBC(Slave):
                     law = self._build()
                 except (ParameterError, DesignError, ValueError):
                     return _ZEROS
-            out = law.outputs(self.time, *self.inputs)
+            out = law.outputs(self.time, *self._state())
             if not math.isfinite(sum(out)):  # never hand out NaN: zero torque, logged
                 self.log("AdaptiveIDAPBC: outputs not finite for inputs "
-                         f"{self.inputs}; u = 0 until the inputs are finite again",
+                         f"{self._used()}; u = 0 until the inputs are finite again",
                          Fmi2Status.error)
                 out = _ZEROS
             self._out = out
         return out
 
+    def _used(self):
+        """``[(name, value)]`` of the four inputs selected by input_coordinates."""
+        first = 4 if int(self.input_coordinates) == 1 else 0
+        return [(_INPUTS[i][0], self.inputs[i]) for i in range(first, first + 4)]
+
+    def _state(self):
+        """``(q1, q2, p1, p2)`` from the selected inputs."""
+        x = self.inputs
+        if int(self.input_coordinates) == 1:
+            return from_physical(x[4], x[5], x[6], x[7], self._nominal)
+        return x[0], x[1], x[2], x[3]
+
     def _refuse_step(self, current_time):
         """Log why the step at ``current_time`` is refused; returns False (fmi2Discard)."""
         if not self.step_refused():
-            bad = [f"{name} = {v!r}" for (name, _, _), v in zip(_INPUTS, self.inputs)
-                   if not math.isfinite(v)]
+            bad = [f"{name} = {v!r}" for name, v in self._used() if not math.isfinite(v)]
             self.log(f"AdaptiveIDAPBC: input {', '.join(bad) or 'sum'} at t = "
                      f"{current_time:.6g} s is not finite; step refused", Fmi2Status.error)
         return False
@@ -148,7 +171,7 @@ class AdaptiveIDAPBC(Slave):
         self._out = None
 
     def do_step(self, current_time, step_size):
-        x = self.inputs
+        x = self._state() if self.error is None else (math.nan,)
         if self.error is not None or not math.isfinite(x[0] + x[1] + x[2] + x[3]):
             return self._refuse_step(current_time)
         self._law.advance(current_time, step_size, *x)

@@ -38,7 +38,9 @@ _OUTPUTS = _STATE + (("theta1", "rad", "pendulum angle from upright"),
                      ("theta2", "rad", "wheel angle relative to the pendulum"),
                      ("dq1", "rad/s", "pendulum angular velocity qdot1"),
                      ("dq2", "rad/s", "absolute wheel angular velocity qdot2"),
-                     ("H", "J", "true total energy of the plant"))
+                     ("H", "J", "true total energy of the plant"),
+                     ("dtheta1", "rad/s", "pendulum rate dtheta1 = qdot1"),
+                     ("dtheta2", "rad/s", "wheel rate relative to the pendulum, qdot2 - qdot1"))
 
 
 #: Largest state magnitude accepted (rad, kg.m2/s); beyond it the run has blown up.
@@ -80,11 +82,12 @@ class IWIPPlant(Slave):
             if x is None:                   # before initialisation parameters may change
                 x, params = self._state(), self._parameters()
                 v1, v2 = velocities(x, params)
-                return (x[0], x[1], x[2], x[3], x[0], x[1] - x[0], v1, v2, energy(x, params))
+                return (x[0], x[1], x[2], x[3], x[0], x[1] - x[0], v1, v2, energy(x, params),
+                        v1, v2 - v1)
             integ = self._integrator
             v1, v2 = integ.velocities(x)
             out = self._out = (x[0], x[1], x[2], x[3], x[0], x[1] - x[0], v1, v2,
-                               integ.energy(x))
+                               integ.energy(x), v1, v2 - v1)
         return out
 
     internal_state = ("x", "error")

@@ -6,12 +6,13 @@ variable plumbing and only the model work is missing.
 from fmu_common import Slave
 
 OUTPUTS = tuple((n, "1", f"no-op output {n}") for n in
-                ("q1", "q2", "p1", "p2", "theta1", "theta2", "dq1", "dq2", "H"))
+                ("q1", "q2", "p1", "p2", "theta1", "theta2", "dq1", "dq2", "H",
+                  "dtheta1", "dtheta2"))
 _ZEROS = (0.0,) * len(OUTPUTS)
 
 
 class NoopPlant(Slave):
-    """Input u, the plant's nine outputs, a do_step that does nothing."""
+    """Input u, the plant's eleven outputs, a do_step that does nothing."""
 
     description = "benchmark floor: IWIPPlant's variables, no computation"
     outputs_follow_inputs = False

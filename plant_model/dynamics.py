@@ -126,3 +126,13 @@ class Integrator:
             p1 += sixth * (f1 + 2.0 * (f2 + f3) + f4)
             p2 += sixth * (g1 + 2.0 * (g2 + g3) + g4)
         return (q1, q2, p1, p2)
+
+
+def from_physical(theta1, theta2, dtheta1, dtheta2, params):
+    """``(q1, q2, p1, p2)`` from physical angles and rates (design.md section 2).
+
+    ``q1 = theta1``, ``q2 = theta1 + theta2``, ``p = M qdot`` with the inertia of ``params``
+    (a controller passes its nominal model, so with inertia uncertainty p is its estimate).
+    """
+    dq2 = dtheta1 + dtheta2
+    return (theta1, theta1 + theta2, params.I1 * dtheta1, params.I_2 * dq2)

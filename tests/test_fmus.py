@@ -14,15 +14,16 @@ from plant_model import Integrator, IWIPParameters
 
 PLANT_INTERFACE = {
     "input": ["u"],
-    "output": ["q1", "q2", "p1", "p2", "theta1", "theta2", "dq1", "dq2", "H"],
+    "output": ["q1", "q2", "p1", "p2", "theta1", "theta2", "dq1", "dq2", "H",
+               "dtheta1", "dtheta2"],                  # the last two: physical rates (issue 4)
     "parameter": ["m", "M", "l", "L", "I_A", "I_2", "g", "r1", "r2", "A", "w", "dM11",
                   "dM12", "dM22", "B", "q1_0", "q2_0", "p1_0", "p2_0"],
 }
 CONTROLLER_INTERFACE = {
-    "input": ["q1", "q2", "p1", "p2"],
+    "input": ["q1", "q2", "p1", "p2", "theta1", "theta2", "dtheta1", "dtheta2"],
     "output": ["u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd"],
     "parameter": ["m", "M", "l", "L", "I_A", "I_2", "g", "gamma1", "gamma2", "Kp", "Kv", "K1",
-                  "adaptive", "phi", "K", "theta_hat_0", "w"],
+                  "adaptive", "phi", "K", "theta_hat_0", "w", "input_coordinates"],
 }
 
 
@@ -110,3 +111,24 @@ def test_controller_has_direct_feedthrough(fmus):
     finally:
         fmu.terminate()
         release(fmu)
+
+
+def test_physical_input_coordinates_give_the_same_loop(fmus):
+    """input_coordinates = 1 with a plant wired by theta1, theta2 and their rates: the same
+    closed loop as the q, p wiring (measured 1e-15 rad on q1 over 5 s)."""
+    from cosim import scenarios
+    from cosim.master import CoSimulation
+    from cosim.runner import CONNECTIONS
+
+    s = scenarios.load("sim2")
+    physical = [(f"plant.{v}", f"controller.{v}") for v in
+                ("theta1", "theta2", "dtheta1", "dtheta2")] + [("controller.u", "plant.u")]
+    runs = {}
+    for name, conns, coords in (("q, p", CONNECTIONS, 0), ("physical", physical, 1)):
+        ctrl = dict(s.controller_parameters("adaptive"), input_coordinates=coords)
+        sim = CoSimulation({"plant": fmus["IWIPPlant"], "controller": fmus["AdaptiveIDAPBC"]},
+                           conns, {"plant": s.plant_parameters(), "controller": ctrl})
+        runs[name] = sim.run(stop=5.0, step=1e-3).merged()
+    for v in ("q1", "p1", "u", "theta_hat"):
+        np.testing.assert_allclose(runs["physical"][v], runs["q, p"][v], rtol=1e-9, atol=1e-12)
+    assert abs(runs["q, p"]["q1"][-1]) < 0.05         # the loop is the stabilised one
