@@ -354,7 +354,7 @@ class CoSimulation:
             watch = (recs[wi], nout[wi], comps[w_comp].out_index[w_var], float(w_limit))
         jacobi = self.order == JACOBI
         report = max(1, n // 100)
-        status, message, k = "ok", "", 0
+        status, message, recorded = "ok", "", 0
 
         def fail(i, what, st):
             c = clist[i]
@@ -397,16 +397,15 @@ class CoSimulation:
                             st = gets[i](handles[i], ovrs[i], nout[i], addr[i] + 8 * k * nout[i])
                             if st > 1:
                                 fail(i, "fmi2GetReal", st)
+                recorded = k + 1                   # row k is complete
                 if watch is not None:
                     value = watch[0][k * watch[1] + watch[2]]
                     if not abs(value) <= watch[3]:
                         status = "stopped"
                         message = (f"{stop_when[0]}.{stop_when[1]} = {value:.6g} exceeded "
                                    f"{watch[3]:.6g} at t = {t:.6g} s")
-                        k += 1
                         break
                 if k == n:
-                    k += 1
                     break
                 for i in range(m):
                     st = dosteps[i](handles[i], t, step, 1)
@@ -418,6 +417,7 @@ class CoSimulation:
             status, message = "error", str(err)
         if progress is not None:
             progress(n, n)
+        k = recorded
         times = start + np.arange(k) * step
         outputs = {}
         for i, c in enumerate(clist):

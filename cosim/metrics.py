@@ -21,8 +21,9 @@ def compute(result, theta_true=None, status="ok"):
     not settled), overshoot [%] (largest excursion of q1 past zero, of |q1(0)|), peak_u [N.m],
     int_u2 [N^2.m^2.s], iae_q1 [rad.s], final_theta_hat, theta_error (final minus true),
     ultimate_bound_q1 [rad] (max |q1| over the last 10 %), final_q2 [rad], max_abs_q1 [rad],
-    fallen_at [s] (first time |q1| > pi/2, None if never), verdict (converged, bounded,
-    diverged).
+    fallen_at [s] (first time |q1| > pi/2, None if never), tail_growth (max |q1| over the last
+    10 % divided by its max over 50-60 % of the run: above 1 the swing grows), verdict
+    (converged, bounded, diverged).
     """
     t, q1 = result["time"], result["q1"]
     u, q2 = result["u"], result["q2"]
@@ -42,6 +43,7 @@ def compute(result, theta_true=None, status="ok"):
         settling = float(t[outside[-1] + 1] - t[0])
     past = -np.sign(q10) * q1 if q10 != 0 else abs_q1
     tail = abs_q1[int((1.0 - TAIL) * (len(t) - 1)):]
+    window = abs_q1[int(0.5 * (len(t) - 1)):int(0.6 * (len(t) - 1)) + 1]
     out.update(
         settling_time=settling,
         overshoot=float(max(0.0, np.nanmax(past)) / abs(q10) * 100.0) if q10 != 0 else None,
@@ -55,6 +57,8 @@ def compute(result, theta_true=None, status="ok"):
         ultimate_bound_q1=float(np.nanmax(tail)),
         final_q2=float(q2[-1]),
         max_abs_q1=float(np.nanmax(abs_q1)),
+        tail_growth=(float(np.nanmax(tail) / np.nanmax(window))
+                     if len(window) and np.nanmax(window) > 0 else None),
     )
     if not finite or out["max_abs_q1"] > FALLEN_ANGLE:
         verdict = "diverged"

@@ -38,6 +38,8 @@ from . import scenarios
 SWEEP_DIR = Path(__file__).resolve().parent / "sweeps"
 CLASSES = ("converged", "bounded", "diverged", "fallen", "error")
 _ADAPTIVE_ONLY = {"controller.K", "controller.theta_hat_0"}
+#: A run whose last-10 % swing exceeds its mid-run swing by this factor is diverging.
+GROWTH = 1.2
 
 
 class SweepError(ValueError):
@@ -149,16 +151,21 @@ def _worker_fmus(blobs):
     return _WORKER_FMUS[digest]
 
 
-def classify(m, q10):
-    """converged / bounded / diverged / fallen from the run's metrics."""
+def classify(m):
+    """converged / bounded / diverged / fallen from the run's metrics.
+
+    fallen: |q1| > pi/2 (the run ended there); converged: the metrics' verdict; diverged:
+    non-finite or a swing still growing at the end (``tail_growth > GROWTH``); else bounded.
+    """
     if m.get("status") == "error":
         return "error"
     if m.get("fallen_at") is not None:
         return "fallen"
     if m["verdict"] == "converged":
         return "converged"
-    if not math.isfinite(m["max_abs_q1"]) or m["ultimate_bound_q1"] > abs(q10):
-        return "diverged"               # growing: the tail exceeds the initial angle
+    growth = m.get("tail_growth")
+    if not math.isfinite(m["max_abs_q1"]) or (growth is not None and growth > GROWTH):
+        return "diverged"               # the swing still grows at the end of the run
     return "bounded"
 
 
@@ -176,8 +183,8 @@ def evaluate(task, blobs):
         m = metrics.compute(data, s.true_theta(), res.status)
         row.update({k: m[k] for k in ("settling_time", "overshoot", "peak_u", "iae_q1",
                                       "final_theta_hat", "ultimate_bound_q1", "final_q2",
-                                      "fallen_at")})
-        row["class"] = classify(m, s.initial_state()[0])
+                                      "fallen_at", "tail_growth")})
+        row["class"] = classify(m)
         row["error"] = res.message if res.status == "error" else ""
     except Exception as err:            # a failing point is data, not the end of the sweep
         row.update({"class": "error", "error": f"{type(err).__name__}: {err}"})

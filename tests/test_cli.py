@@ -62,3 +62,17 @@ def test_malformed_and_unknown_parameter_toml(tmp_path, fmu_dir, capsys):
     unknown.write_text("[plant]\nfriction = 0.1\n")
     assert cli.main(["run", str(unknown), "--fmu-dir", fmu_dir]) == 2
     assert "friction" in capsys.readouterr().err
+
+
+def test_an_fmu_failing_mid_run_keeps_results_and_exits_1(tmp_path, fmu_dir, capsys):
+    """The wheel spun up to 5e7 kg.m2/s leaves the plant's sane range in the first step."""
+    user = tmp_path / "blowup.toml"
+    user.write_text('name = "blowup"\n[experiment]\nstop = 1.0\n[plant]\np2_0 = 5e7\n')
+    code = cli.main(["run", str(user), "--out", str(tmp_path), "--fmu-dir", fmu_dir])
+    err = capsys.readouterr().err
+    assert code == 1 and "sane range" in err
+    metrics = json.loads((tmp_path / "blowup" / "metrics.json").read_text())
+    assert metrics["status"] == "error"
+    assert metrics["runs"]["standard"]["status"] == "error"
+    data = read_csv(str(tmp_path / "blowup" / "standard.csv"))
+    assert len(data) == 1 and data["p2"][0] == 5e7

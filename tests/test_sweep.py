@@ -73,3 +73,12 @@ def test_bad_spec_names_the_culprit(tmp_path):
         sweep.load_spec(bad)
     with pytest.raises(sweep.SweepError, match="unknown sweep spec"):
         sweep.load_spec("nope")
+
+
+def test_classify_separates_steady_and_growing_swings():
+    base = {"status": "ok", "fallen_at": None, "verdict": "bounded", "max_abs_q1": 0.3}
+    assert sweep.classify(dict(base, tail_growth=1.0)) == "bounded"     # sim2 standard
+    assert sweep.classify(dict(base, tail_growth=1.5)) == "diverged"
+    assert sweep.classify(dict(base, fallen_at=0.6, verdict="diverged")) == "fallen"
+    assert sweep.classify(dict(base, verdict="converged", tail_growth=0.1)) == "converged"
+    assert sweep.classify(dict(base, status="error")) == "error"
