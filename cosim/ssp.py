@@ -106,22 +106,21 @@ def export_ssp(scenario, path, fmus, run="adaptive"):
     return path
 
 
-def validate_ssd(xml_bytes):
-    """Errors of an .ssd against the SSP 1.0 schema (fmpy's copy); empty when valid."""
+def _validate(xml_bytes, schema_name):
     import fmpy.ssp
     from lxml import etree
 
     schema_dir = Path(fmpy.ssp.__file__).parent / "schema"
-    schema = etree.XMLSchema(etree.parse(str(schema_dir / "SystemStructureDescription.xsd")))
+    schema = etree.XMLSchema(etree.parse(str(schema_dir / schema_name)))
     doc = etree.fromstring(xml_bytes)
     return [] if schema.validate(doc) else [str(e) for e in schema.error_log]
+
+
+def validate_ssd(xml_bytes):
+    """Errors of an .ssd against the SSP 1.0 schema (fmpy's copy); empty when valid."""
+    return _validate(xml_bytes, "SystemStructureDescription.xsd")
 
 
 def validate_ssv(xml_bytes):
-    import fmpy.ssp
-    from lxml import etree
-
-    schema_dir = Path(fmpy.ssp.__file__).parent / "schema"
-    schema = etree.XMLSchema(etree.parse(str(schema_dir / "SystemStructureParameterValues.xsd")))
-    doc = etree.fromstring(xml_bytes)
-    return [] if schema.validate(doc) else [str(e) for e in schema.error_log]
+    """Errors of an .ssv against the SSP 1.0 parameter-values schema; empty when valid."""
+    return _validate(xml_bytes, "SystemStructureParameterValues.xsd")

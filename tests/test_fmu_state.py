@@ -1,12 +1,9 @@
 """FMU state: fmi2GetFMUstate/SetFMUstate and serialization roll a closed loop back exactly."""
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-
-from cosim.master import release
 
 from cosim import scenarios
+from tests.fmu_helpers import open_fmu, release
 
 STATE = ("q1", "q2", "p1", "p2")
 
@@ -18,19 +15,7 @@ class Loop:
         self.units = {}
         for key, name, values in (("plant", "IWIPPlant", scenario.plant_parameters()),
                                   ("ctrl", "AdaptiveIDAPBC", scenario.controller_parameters(run))):
-            md = read_model_description(str(fmus[name]))
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[name])),
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=key)
-            fmu.instantiate()
-            vr = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
-            fmu.setupExperiment(startTime=0.0)
-            for k, v in values.items():
-                ref, typ = vr[k]
-                {"Real": fmu.setReal, "Integer": fmu.setInteger,
-                 "Boolean": fmu.setBoolean}[typ]([ref], [v])
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-            self.units[key] = (fmu, {n: r for n, (r, _) in vr.items()})
+            self.units[key] = open_fmu(fmus[name], key, values)
         self.t = 0.0
 
     def step(self, h):

@@ -3,14 +3,12 @@ import math
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi2 import FMU2Slave
-
-from cosim.master import release
+from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from controller import AdaptiveIDAPBC as Law, IDAPBCDesign
 from plant_model import Integrator, IWIPParameters
+from tests.fmu_helpers import open_fmu, release
 
 PLANT_INTERFACE = {
     "input": ["u"],
@@ -78,24 +76,10 @@ def test_controller_under_simulate_fmu(fmus):
     np.testing.assert_allclose(res["u"], res["u_ida"] + res["u_adapt"], rtol=1e-14)
 
 
-def _instance(path):
-    md = read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe")
-    fmu.instantiate()
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    return fmu, vr
-
-
 def test_controller_has_direct_feedthrough(fmus):
     """u read right after setting the inputs reflects them (no step needed)."""
-    fmu, vr = _instance(fmus["AdaptiveIDAPBC"])
+    fmu, vr = open_fmu(fmus["AdaptiveIDAPBC"], parameters={"phi": 1, "theta_hat_0": 0.3})
     try:
-        fmu.setupExperiment(startTime=0.0)
-        fmu.setInteger([vr["phi"]], [1])
-        fmu.setReal([vr["theta_hat_0"]], [0.3])
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
         d = IDAPBCDesign()
         for x in ((0.2, 0.0, 0.0, 0.0), (-0.05, 3.0, 0.001, 0.02)):
             fmu.setReal([vr[n] for n in ("q1", "q2", "p1", "p2")], list(x))

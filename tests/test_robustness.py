@@ -3,12 +3,10 @@ inputs never crash the host and never yield a non-finite output with an OK statu
 import math
 
 import pytest
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
-
-from cosim.master import release
 from hypothesis import HealthCheck, given, settings, strategies as st
+
+from tests.fmu_helpers import open_fmu, release
 
 ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                       st.floats(min_value=-1e3, max_value=1e3))
@@ -22,29 +20,24 @@ INPUTS = st.lists(st.tuples(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT), min_siz
 
 @pytest.fixture(scope="module")
 def controller(fmus):
-    path = str(fmus["AdaptiveIDAPBC"])
-    md = read_model_description(path)
-    return md, extract(path)
+    return fmus["AdaptiveIDAPBC"]
 
 
-def _run(md, unzipdir, params, inputs):
-    vr = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
-    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="prop")
-    fmu.instantiate()
+def _run(path, params, inputs):
+    fmu, vr = open_fmu(path, "prop", initialize=False)
+    outs = [vr[n] for n in ("u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd")]
     checked = steps = 0
     try:
         fmu.setupExperiment(startTime=0.0)
-        for name, value in params.items():
-            ref, typ = vr[name]
-            {"Real": fmu.setReal, "Integer": fmu.setInteger,
-             "Boolean": fmu.setBoolean}[typ]([ref], [value])
+        for name, value in params.items():        # by hand: apply_start_values checks values
+            setter = (fmu.setInteger if name == "phi" else
+                      fmu.setBoolean if name == "adaptive" else fmu.setReal)
+            setter([vr[name]], [value])
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
         t = 0.0
         for x in inputs:
-            fmu.setReal([vr[n][0] for n in ("q1", "q2", "p1", "p2")], list(x))
+            fmu.setReal([vr[n] for n in ("q1", "q2", "p1", "p2")], list(x))
             try:
                 values = fmu.getReal(outs)          # raises unless the status is OK/warning
             except FMICallException:
@@ -67,14 +60,12 @@ def _run(md, unzipdir, params, inputs):
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(params=PARAMS, inputs=INPUTS)
 def test_random_parameters_and_inputs_never_give_non_finite_ok_outputs(controller, params, inputs):
-    md, unzipdir = controller
-    _run(md, unzipdir, params, inputs)
+    _run(controller, params, inputs)
 
 
 def test_valid_configuration_is_checked_end_to_end(controller):
     """The property above is not vacuous: a valid configuration reads outputs and steps every
     time; a NaN input gives the fail-safe outputs (finite) and a refused step."""
-    md, unzipdir = controller
-    assert _run(md, unzipdir, {"phi": 1, "K": 1.0}, [(0.1, 0.0, 0.0, 0.0)] * 3) == (3, 3)
-    assert _run(md, unzipdir, {"phi": 1}, [(float("nan"), 0.0, 0.0, 0.0)]) == (1, 0)
-    assert _run(md, unzipdir, {"Kv": 0.0}, [(0.1, 0.0, 0.0, 0.0)]) == (1, 0)
+    assert _run(controller, {"phi": 1, "K": 1.0}, [(0.1, 0.0, 0.0, 0.0)] * 3) == (3, 3)
+    assert _run(controller, {"phi": 1}, [(float("nan"), 0.0, 0.0, 0.0)]) == (1, 0)
+    assert _run(controller, {"Kv": 0.0}, [(0.1, 0.0, 0.0, 0.0)]) == (1, 0)
