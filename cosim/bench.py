@@ -45,7 +45,8 @@ def _external_engines(fmus, scenario, stop, step, repeat):
         if not external.available(name):
             rows[name] = {"status": "not installed"}
             continue
-        sec, _ = best_time(lambda: runner(fmus, scenario, "adaptive", stop, step), repeat)
+        sec, _ = best_time(lambda: external.isolated(runner, fmus, scenario, "adaptive", stop,
+                                                     step), repeat)
         rows[name] = {"status": "ok", "seconds": sec}
     return rows
 

@@ -214,3 +214,18 @@ def run_ecos_cli(ssp_path, stop, step, parameter_set, workdir):
         for name in names:
             cols[name] = data[:, header.index(f"{comp}::{name}[REAL]")]
     return _table(data[:, header.index("time")], cols)
+
+
+def isolated(fn, *args, **kwargs):
+    """Run ``fn(*args, **kwargs)`` in a fresh Python process and return its result.
+
+    The engines' native libraries (libcosimc, libecosc), fmpy's ``simulate_fmu`` and
+    ``simulate_ssp`` unload an FMU's library when done; a pythonfmu library unloaded from a
+    live interpreter leaves objects behind that crash a later garbage collection. In a fresh
+    process that cannot reach the caller.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+        return pool.submit(fn, *args, **kwargs).result()

@@ -10,6 +10,8 @@ from controller import AdaptiveIDAPBC as Law, IDAPBCDesign
 from plant_model import Integrator, IWIPParameters
 from tests.fmu_helpers import open_fmu, release
 
+from cosim.external import isolated
+
 PLANT_INTERFACE = {
     "input": ["u"],
     "output": ["q1", "q2", "p1", "p2", "theta1", "theta2", "dq1", "dq2", "H",
@@ -52,8 +54,8 @@ def test_interface_of_design_card(fmus, name, interface):
 
 def test_plant_under_simulate_fmu_matches_plant_model(fmus):
     """fmpy's own driver (output_interval is the communication step for CS)."""
-    res = simulate_fmu(str(fmus["IWIPPlant"]), stop_time=1.0, output_interval=1e-3,
-                       start_values={"A": 0.8, "q1_0": 0.1})
+    res = isolated(simulate_fmu, str(fmus["IWIPPlant"]), start_values={"A": 0.8, "q1_0": 0.1},
+                   stop_time=1.0, output_interval=1e-3)
     params = IWIPParameters(A=0.8)
     integ, x = Integrator(params), (0.1, 0.0, 0.0, 0.0)
     for k in range(1000):
@@ -66,8 +68,8 @@ def test_plant_under_simulate_fmu_matches_plant_model(fmus):
 def test_controller_under_simulate_fmu(fmus):
     """Held inputs: u = u_ida constant; theta_hat integrates K Phi yd exactly over steps."""
     start = {"q1": 0.1, "q2": 0.5, "p1": 0.002, "p2": -0.01, "phi": 2, "K": 1e-3}
-    res = simulate_fmu(str(fmus["AdaptiveIDAPBC"]), stop_time=0.5, output_interval=1e-3,
-                       start_values=start)
+    res = isolated(simulate_fmu, str(fmus["AdaptiveIDAPBC"]), start_values=start,
+                   stop_time=0.5, output_interval=1e-3)
     law = Law(IDAPBCDesign(), phi=2, K=1e-3)
     x = (0.1, 0.5, 0.002, -0.01)
     rate = law.adaptation_rate(0.0, *x)

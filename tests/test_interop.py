@@ -63,9 +63,9 @@ def test_gauss_seidel_and_jacobi_differ_by_the_lag(ours):
 def test_libcosim_equals_our_jacobi_master(fmus, sim2, ours, package, source):
     """Measured: 2e-15 rad on q1, 1e-12 rad on q2 (|q2| ~ 300), 2e-14 on theta_hat."""
     if source == "fmus":
-        lc = external.run_libcosim(fmus, sim2, "adaptive", STOP, STEP)
+        lc = external.isolated(external.run_libcosim, fmus, sim2, "adaptive", STOP, STEP)
     else:
-        lc = external.run_libcosim_ssp(package, fmus, STOP, STEP)
+        lc = external.isolated(external.run_libcosim_ssp, package, fmus, STOP, STEP)
     jac, gs = ours["jacobi"][1:], ours["gauss-seidel"][1:]
     for name in STATES + ("u",):
         assert np.max(np.abs(lc[name] - jac[name])) < 1e-12 * _scale(jac[name]), name
@@ -77,7 +77,7 @@ def test_libcosim_equals_our_jacobi_master(fmus, sim2, ours, package, source):
 def test_ecospy_equals_our_jacobi_master(fmus, sim2, ours):
     """States and theta_hat to rounding. ecos reads u after it has passed the new state to
     the controller, so its logged u is u(x_k), not the u(x_(k-1)) the plant received."""
-    ec = external.run_ecos(fmus, sim2, "adaptive", STOP, STEP)
+    ec = external.isolated(external.run_ecos, fmus, sim2, "adaptive", STOP, STEP)
     jac = ours["jacobi"]
     for name in STATES:
         assert np.max(np.abs(ec[name] - jac[name])) < 1e-12 * _scale(jac[name]), name
@@ -101,16 +101,12 @@ def test_fmpy_simulate_ssp_reads_the_package(fmus, sim2, ours, package, tmp_path
     the plant gets u = 0 for its first two steps. A direct emulation of that schedule with
     our plant and controller functions matches it to rounding; against our Jacobi master the
     start-up difference is measured (1.2e-3 rad on q1)."""
-    from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import read_ssv
-
     from cosim.reference import make_law
     from plant_model import Integrator
 
     with zipfile.ZipFile(package) as z:
         z.extract("resources/sim2.ssv", tmp_path)
-    res = simulate_ssp(str(package), stop_time=STOP, step_size=STEP,
-                       parameter_set=read_ssv(str(tmp_path / "resources" / "sim2.ssv")))
+    res = external.isolated(_simulate_ssp, str(package), str(tmp_path / "resources" / "sim2.ssv"))
     law, integ = make_law(sim2, "adaptive"), Integrator(sim2.plant_model_parameters())
     x, u_conn, x_conn, t = sim2.initial_state(), 0.0, (0.0,) * 4, 0.0
     q1 = []
@@ -124,6 +120,15 @@ def test_fmpy_simulate_ssp_reads_the_package(fmus, sim2, ours, package, tmp_path
     np.testing.assert_allclose(res["plant.q1"], q1, atol=1e-13)
     startup = np.max(np.abs(res["plant.q1"][:len(ours["jacobi"]) - 1] - ours["jacobi"]["q1"][1:]))
     assert 1e-4 < startup < 1e-2
+
+
+def _simulate_ssp(package, ssv):
+    """fmpy's SSP runner, in its own process: fmpy unloads each FMU's library when it is
+    done, and a pythonfmu library unloaded from a live interpreter can crash it later."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+
+    return simulate_ssp(package, stop_time=STOP, step_size=STEP, parameter_set=read_ssv(ssv))
 
 
 def test_master_without_initial_exchange(fmus, sim2):
