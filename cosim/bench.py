@@ -34,6 +34,14 @@ def best_time(fn, repeat):
     return best, out
 
 
+def _timed_engine(name, fmus, scenario, stop, step, repeat):
+    """Best wall time of an external engine, measured inside its own process."""
+    from . import external
+
+    runner = external.ENGINES[name]
+    return best_time(lambda: runner(fmus, scenario, "adaptive", stop, step), repeat)[0]
+
+
 def _external_engines(fmus, scenario, stop, step, repeat):
     """Timings of external engines, if their Python packages are installed."""
     rows = {}
@@ -45,13 +53,12 @@ def _external_engines(fmus, scenario, stop, step, repeat):
         if not external.available(name):
             rows[name] = {"status": "not installed"}
             continue
-        sec, _ = best_time(lambda: external.isolated(runner, fmus, scenario, "adaptive", stop,
-                                                     step), repeat)
+        sec = external.isolated(_timed_engine, name, fmus, scenario, stop, step, repeat)
         rows[name] = {"status": "ok", "seconds": sec}
     return rows
 
 
-def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=3, log=print):
+def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print):
     """Measure a-e; returns a dict of seconds, microseconds per step and ratios."""
     fmus = ensure_fmus(fmu_dir)
     noop = build_fmus(Path(fmu_dir) / "noop", scripts=NOOP_SCRIPTS)
@@ -61,17 +68,24 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=3, log=print)
                          CONNECTIONS, {})
     cosim = closed_loop(s, "adaptive", fmus)
     rows = {}
-    log(f"benchmark: sim2 adaptive, {stop:g} s at h = {step:g} s ({n} steps), best of {repeat}")
-    for key, label, fn in (
-            ("a_floor", "a. FMI floor (no-op FMUs)", lambda: floor.run(stop, step)),
+    log(f"benchmark: sim2 adaptive, {stop:g} s at h = {step:g} s ({n} steps), best of {repeat}, "
+        "interleaved")
+    runs = (("a_floor", "a. FMI floor (no-op FMUs)", lambda: floor.run(stop, step)),
             ("b_direct", "b. direct Python loop (no FMI)",
              lambda: reference.direct_loop(s, "adaptive", stop, step)),
             ("c_cosim", "c. fmpy co-simulation (ours)", lambda: cosim.run(stop, step).merged()),
             ("d_scipy", "d. monolithic scipy reference",
-             lambda: reference.continuous(s, "adaptive", stop, step))):
-        sec, out = best_time(fn, repeat)
-        rows[key] = {"label": label, "seconds": sec, "us_per_step": sec / n * 1e6}
-        rows[key]["_out"] = out
+             lambda: reference.continuous(s, "adaptive", stop, step)))
+    best = {key: math.inf for key, _, _ in runs}
+    outs = {}
+    for _ in range(repeat):                 # interleaved, so slow drifts hit every row alike
+        for key, _, fn in runs:
+            sec, outs[key] = best_time(fn, 1)
+            best[key] = min(best[key], sec)
+    for key, label, _ in runs:
+        sec = best[key]
+        rows[key] = {"label": label, "seconds": sec, "us_per_step": sec / n * 1e6,
+                     "_out": outs[key]}
         log(f"  {label:<40} {sec:8.3f} s  {sec / n * 1e6:8.2f} us/step")
     for name, row in _external_engines(fmus, s, stop, step, repeat).items():
         if row["status"] == "ok":
@@ -151,7 +165,7 @@ def accuracy_figure(study, path):
     return path
 
 
-def main(out_dir="results/bench", fmu_dir="dist/fmu", stop=60.0, repeat=3, accuracy=True,
+def main(out_dir="results/bench", fmu_dir="dist/fmu", stop=60.0, repeat=5, accuracy=True,
          log=print):
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -130,7 +130,7 @@ def parser():
     be = sub.add_parser("bench", help="cost per step against the FMI floor; accuracy against h")
     be.add_argument("--out", default="results/bench", help="output directory (results/bench)")
     be.add_argument("--stop", type=float, default=60.0, help="simulated time [s] (60)")
-    be.add_argument("--repeat", type=int, default=3, help="best of N runs (3)")
+    be.add_argument("--repeat", type=int, default=5, help="best of N interleaved runs (5)")
     be.add_argument("--no-accuracy", action="store_true", help="skip the step-size study")
     be.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
     be.set_defaults(func=_cmd_bench)

@@ -115,6 +115,7 @@ class AdaptiveIDAPBC(Slave):
             raise ValueError(f"input_coordinates = {self.input_coordinates!r} must be 0 "
                              "(q1, q2, p1, p2) or 1 (theta1, theta2, dtheta1, dtheta2)")
         self._nominal = nominal
+        self._physical = int(self.input_coordinates) == 1
         design = IDAPBCDesign(nominal, Gains(**{n: float(getattr(self, n)) for n in _GAINS}))
         return _Law(design, phi=int(self.phi), K=float(self.K),
                     theta_hat_0=float(self.theta_hat_0), w=float(self.w),
@@ -145,12 +146,14 @@ class AdaptiveIDAPBC(Slave):
         first = 4 if int(self.input_coordinates) == 1 else 0
         return [(_INPUTS[i][0], self.inputs[i]) for i in range(first, first + 4)]
 
+    _physical = False
+
     def _state(self):
         """``(q1, q2, p1, p2)`` from the selected inputs."""
         x = self.inputs
-        if int(self.input_coordinates) == 1:
+        if self._physical:
             return from_physical(x[4], x[5], x[6], x[7], self._nominal)
-        return x[0], x[1], x[2], x[3]
+        return x[:4]
 
     def _refuse_step(self, current_time):
         """Log why the step at ``current_time`` is refused; returns False (fmi2Discard)."""
