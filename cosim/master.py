@@ -135,8 +135,7 @@ class _Component:
             u.dependencies is None or any(d.causality == "input" for d in u.dependencies)
             for u in self.md.outputs)
         self.out_vr = (c_uint * len(self.outputs))(*[v.valueReference for v in self.outputs])
-        self.out_buf = (c_double * len(self.outputs))()
-        self.out_view = np.ctypeslib.as_array(self.out_buf)
+        self.out_buf = (c_double * len(self.outputs))()       # reads during initialisation
         self.messages = []
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
@@ -171,13 +170,6 @@ class _Component:
                                   f"{self.last_message()}")
             self.fresh = True
         return self.out_buf
-
-    def do_step(self, t, h):
-        status = self._step(self._c, t, h, 1)
-        if status > _OK_OR_WARNING:
-            raise MasterError(f"{self.name}: fmi2DoStep at t = {t:.6g} s failed "
-                              f"with status {status}{self.last_message()}")
-        self.fresh = False
 
     def free(self):
         try:
