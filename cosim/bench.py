@@ -9,7 +9,6 @@ c. our fmpy co-simulation of sim2 (adaptive), 60 s at h = 1 ms.
 d. the monolithic scipy reference (continuous closed loop, DOP853).
 e. libcosim (libcosimpy) and ecos (ecospy), where installed.
 """
-import json
 import math
 from pathlib import Path
 import time

@@ -8,7 +8,7 @@ import importlib.util
 
 import numpy as np
 
-from .runner import CONNECTIONS
+from .runner import COMPONENTS, CONNECTIONS
 
 RECORD = {"plant": ("q1", "q2", "p1", "p2"), "controller": ("u", "theta_hat", "Hd", "yd")}
 
@@ -43,24 +43,19 @@ def run_libcosim(fmus, scenario, run, stop, step):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    names = {"plant": "IWIPPlant", "controller": "AdaptiveIDAPBC"}
-    params = {"plant": scenario.plant_parameters(),
-              "controller": scenario.controller_parameters(run)}
     _quiet_libcosim()
     execution = CosimExecution.from_step_size(int(round(step * 1e9)))
     index, mds = {}, {}
-    for comp, fmu in names.items():
+    for comp, fmu in COMPONENTS.items():
         mds[comp] = _variables(read_model_description(str(fmus[fmu])))
         index[comp] = execution.add_local_slave(
             CosimLocalSlave(fmu_path=str(fmus[fmu]), instance_name=comp))
-    for comp, values in params.items():
-        for name, value in values.items():
-            v = mds[comp][name]
-            setter = {"Real": execution.real_initial_value,
-                      "Integer": execution.integer_initial_value,
-                      "Boolean": execution.boolean_initial_value}[v.type]
-            if not setter(index[comp], v.valueReference, value):
-                raise RuntimeError(f"libcosim refused {comp}.{name} = {value!r}")
+    for comp, name, typ, value in _typed_parameters(fmus, scenario, run):
+        setter = {"Real": execution.real_initial_value,
+                  "Integer": execution.integer_initial_value,
+                  "Boolean": execution.boolean_initial_value}[typ]
+        if not setter(index[comp], mds[comp][name].valueReference, value):
+            raise RuntimeError(f"libcosim refused {comp}.{name} = {value!r}")
     for src, dst in CONNECTIONS:
         (sc, sv), (dc, dv) = src.split("."), dst.split(".")
         execution.connect_real_variables(index[sc], mds[sc][sv].valueReference,
@@ -94,7 +89,7 @@ def run_libcosim_ssp(ssp_path, fmus, stop, step):
     execution = CosimExecution.from_ssp_file(str(ssp_path), step_size=int(round(step * 1e9)))
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
     mds = {comp: _variables(read_model_description(str(fmus[fmu])))
-           for comp, fmu in (("plant", "IWIPPlant"), ("controller", "AdaptiveIDAPBC"))}
+           for comp, fmu in COMPONENTS.items()}
     return _libcosim_steps(execution, index, mds, stop, step)
 
 
@@ -111,12 +106,11 @@ def _typed_parameters(fmus, scenario, run):
     """``[(component, name, type, value)]`` with each value cast to its FMI type."""
     from fmpy import read_model_description
 
-    names = {"plant": "IWIPPlant", "controller": "AdaptiveIDAPBC"}
     params = {"plant": scenario.plant_parameters(),
               "controller": scenario.controller_parameters(run)}
     out = []
     for comp, values in params.items():
-        md = _variables(read_model_description(str(fmus[names[comp]])))
+        md = _variables(read_model_description(str(fmus[COMPONENTS[comp]])))
         for name, value in values.items():
             typ = md[name].type
             cast = {"Real": float, "Integer": int, "Boolean": bool}[typ]

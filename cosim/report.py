@@ -7,7 +7,6 @@ a claim is not reproduced the explanation is what we could establish, with numbe
 """
 from datetime import date
 from pathlib import Path
-import math
 import shutil
 
 from . import scenarios
@@ -97,7 +96,6 @@ def judge(name, M, S):
         return REPRODUCED, text + "."
     if name == "sim5":
         ok = ada["verdict"] == "converged" and std["verdict"] != "converged"
-        b = energy_budget(S[name])
         text = (f"standard {std['verdict']}" + (f" (falls at {std['fallen_at']:.2f} s)"
                                                  if std["fallen_at"] is not None else "")
                 + f"; adaptive {ada['verdict']}" + (f" (falls at {ada['fallen_at']:.2f} s)"

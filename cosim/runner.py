@@ -11,6 +11,8 @@ from .plots import scenario_figure
 from .results import write_csv, write_json
 
 STATE = ("q1", "q2", "p1", "p2")
+#: Component names of the closed loop and the FMU each one instantiates.
+COMPONENTS = {"plant": "IWIPPlant", "controller": "AdaptiveIDAPBC"}
 #: Plant outputs feed the controller, then the controller's u feeds the plant (Gauss-Seidel order).
 CONNECTIONS = [(f"plant.{v}", f"controller.{v}") for v in STATE] + [("controller.u", "plant.u")]
 
@@ -18,7 +20,7 @@ CONNECTIONS = [(f"plant.{v}", f"controller.{v}") for v in STATE] + [("controller
 def closed_loop(scenario, run, fmus, order=GAUSS_SEIDEL):
     """The :class:`CoSimulation` of ``scenario`` with controller ``run`` (standard/adaptive)."""
     return CoSimulation(
-        fmus={"plant": fmus["IWIPPlant"], "controller": fmus["AdaptiveIDAPBC"]},
+        fmus={comp: fmus[fmu] for comp, fmu in COMPONENTS.items()},
         connections=CONNECTIONS,
         parameters={"plant": scenario.plant_parameters(),
                     "controller": scenario.controller_parameters(run)},

@@ -13,14 +13,13 @@ from xml.etree.ElementTree import Element, SubElement, register_namespace, tostr
 
 from fmpy import read_model_description
 
-from .runner import CONNECTIONS
+from .runner import COMPONENTS, CONNECTIONS
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
 for _prefix, _uri in NS.items():
     register_namespace(_prefix, _uri)
-COMPONENTS = {"plant": "IWIPPlant", "controller": "AdaptiveIDAPBC"}
 _TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"}
 
 
