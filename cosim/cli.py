@@ -8,14 +8,15 @@ import sys
 
 from . import metrics as metrics_mod
 from . import scenarios
-from .build import DEFAULT_DIR, build_fmus
+from .build import DEFAULT_DIR, DEFAULT_DIRS, build_fmus
 from .master import GAUSS_SEIDEL, JACOBI, MasterError
 from .sweep import SweepError
 
 
 def _cmd_build(args):
-    for name, path in build_fmus(args.out).items():
-        print(f"{name}: {path}")
+    out = args.out or DEFAULT_DIRS[args.fmi]
+    for name, path in build_fmus(out, fmi=args.fmi).items():
+        print(f"{name}: {path} (FMI {args.fmi}.0)")
     return 0
 
 
@@ -32,8 +33,8 @@ def _cmd_run(args):
     scenario = scenarios.load(args.scenario)
     if args.step is not None and not args.step > 0:
         raise UsageError(f"--step {args.step} must be > 0")
-    out = run_scenario(scenario, args.out, fmu_dir=args.fmu_dir, step=args.step, stop=args.stop,
-                       order=args.master)
+    out = run_scenario(scenario, args.out, fmu_dir=args.fmu_dir or DEFAULT_DIRS[args.fmi],
+                       step=args.step, stop=args.stop, order=args.master, fmi=args.fmi)
     print(metrics_mod.table([(f"{scenario.name} {r}", m) for r, m in out["metrics"].items()]))
     print(f"wrote {out['dir']}/ (standard.csv, adaptive.csv, metrics.json, "
           f"{scenario.name}.png) in {out['summary']['wall_time_s']:.1f} s")
@@ -108,7 +109,9 @@ def parser():
                                 "wheel inverted pendulum as FMI co-simulation FMUs")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build IWIPPlant.fmu and AdaptiveIDAPBC.fmu")
-    b.add_argument("--out", default=str(DEFAULT_DIR), help="output directory (dist/fmu)")
+    b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version: 2 (pythonfmu, default) or 3 (pythonfmu3)")
+    b.add_argument("--out", help="output directory (dist/fmu, dist/fmu3 for --fmi 3)")
     b.set_defaults(func=_cmd_build)
     ls = sub.add_parser("list", help="list the scenarios")
     ls.set_defaults(func=_cmd_list)
@@ -119,7 +122,9 @@ def parser():
     r.add_argument("--stop", type=float, help="stop time [s] (scenario's default)")
     r.add_argument("--master", choices=(GAUSS_SEIDEL, JACOBI), default=GAUSS_SEIDEL,
                    help="coupling order (gauss-seidel)")
-    r.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built (dist/fmu)")
+    r.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="co-simulate the FMI 2.0 (default) or FMI 3.0 FMUs")
+    r.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu, dist/fmu3 for --fmi 3)")
     r.set_defaults(func=_cmd_run)
     rep = sub.add_parser("report", help="run every scenario and write the reproduction report")
     rep.add_argument("--out", default="docs/reproduction.md", help="report file")

@@ -1,4 +1,4 @@
-"""A fixed-step co-simulation master for FMI 2.0 co-simulation FMUs, built on fmpy.
+"""A fixed-step co-simulation master for FMI 2.0 and FMI 3.0 co-simulation FMUs, on fmpy.
 
 Components are connected by variable name (``"plant.q1" -> "controller.q1"``). At every
 communication point ``t_k``:
@@ -11,10 +11,14 @@ communication point ``t_k``:
 
 Then every component steps from ``t_k`` to ``t_k + h``. Every output of every component is
 recorded at ``t_0 .. t_N``. fmpy loads, instantiates and configures the FMUs
-(``read_model_description``, ``extract``, ``FMU2Slave``, ``apply_start_values``); the step
-loop calls the FMI functions through fmpy's ctypes bindings with preallocated buffers.
+(``read_model_description``, ``extract``, ``FMU2Slave`` or ``FMU3Slave``,
+``apply_start_values``); the step loop calls the FMI functions through fmpy's ctypes bindings
+with preallocated buffers. FMI 2.0 and FMI 3.0 components can be mixed in one system: each
+component offers the same three calls (get outputs, set inputs, step) over its version's
+functions (fmi2GetReal/fmi3GetFloat64, fmi2SetReal/fmi3SetFloat64, fmi2DoStep/fmi3DoStep).
 """
-from ctypes import CFUNCTYPE, POINTER, addressof, c_double, c_int, c_size_t, c_uint, c_void_p, cast
+from ctypes import (CFUNCTYPE, POINTER, addressof, byref, c_bool, c_double, c_int, c_size_t,
+                    c_uint, c_void_p, cast)
 from dataclasses import dataclass, field
 from pathlib import Path
 import math
@@ -22,11 +26,13 @@ import shutil
 import tempfile
 
 import numpy as np
-import pythonfmu.builder  # noqa: F401  the installed package wins over copies inside FMUs
+import pythonfmu.builder  # noqa: F401  the installed packages win over copies inside FMUs
+import pythonfmu3.builder  # noqa: F401
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave
 from fmpy.simulation import apply_start_values
 
 GAUSS_SEIDEL, JACOBI = "gauss-seidel", "jacobi"
@@ -110,8 +116,9 @@ def release(fmu):
     this interpreter, and objects it created can still be collected after the unload, which
     crashes the process (seen in the property-based tests); keeping the library mapped is safe.
     """
+    free_instance = getattr(fmu, "fmi3FreeInstance", None) or fmu.fmi2FreeInstance
     try:
-        fmu.fmi2FreeInstance(fmu.component)
+        free_instance(fmu.component)
     except Exception:
         pass
     _KEEP_LOADED.append(fmu.dll)
@@ -121,14 +128,20 @@ _KEEP_LOADED = []
 
 
 class _Component:
-    """One instantiated FMU with preallocated buffers for its outputs."""
+    """One instantiated FMU (FMI 2.0 or 3.0) with preallocated buffers for its outputs.
+
+    ``get(instance, vrs, n, address)``, ``set(instance, vrs, n, buffer)`` and
+    ``step(instance, t, h, noSetFMUStatePriorToCurrentPoint)`` are the same calls for both
+    versions and return the FMI status; for FMI 2.0 they are the raw ctypes functions.
+    """
 
     def __init__(self, name, path, logger=None):
         self.name = name
         self.md, unzipdir = load_fmu(path)
+        self.fmi = 3 if self.md.fmiVersion.startswith("3") else 2
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.outputs = [v for v in self.md.modelVariables
-                        if v.causality == "output" and v.type == "Real"]
+                        if v.causality == "output" and v.type in ("Real", "Float64")]
         self.out_index = {v.name: i for i, v in enumerate(self.outputs)}
         # direct feedthrough unless every output declares dependencies without inputs
         self.feedthrough = any(
@@ -137,36 +150,78 @@ class _Component:
         self.out_vr = (c_uint * len(self.outputs))(*[v.valueReference for v in self.outputs])
         self.out_buf = (c_double * len(self.outputs))()       # reads during initialisation
         self.messages = []
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=name)
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self._get = self.fmu._functions["fmi2GetReal"]
-        # the same fmi2GetReal taking the value buffer as an address, for the record buffers
-        self._get_at = _GET_REAL_AT(cast(self._get, c_void_p).value)
-        self._set = self.fmu._functions["fmi2SetReal"]
-        self._step = self.fmu._functions["fmi2DoStep"]
+        kwargs = dict(guid=self.md.guid, unzipDirectory=unzipdir,
+                      modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        if self.fmi == 2:
+            self.fmu = FMU2Slave(**kwargs)
+            self._callbacks = fmi2CallbackFunctions()
+            self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            self._bind_fmi2()
+        else:
+            self.fmu = FMU3Slave(**kwargs)
+            self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
+            self._bind_fmi3()
         self._c = self.fmu.component
         self.fresh = False
+
+    def _bind_fmi2(self):
+        functions = self.fmu._functions
+        self.get_name, self.set_name, self.step_name = "fmi2GetReal", "fmi2SetReal", "fmi2DoStep"
+        # fmi2GetReal taking the value buffer as an address, for the record buffers
+        self.get = _GET_REAL_AT(cast(functions["fmi2GetReal"], c_void_p).value)
+        self.set = functions["fmi2SetReal"]
+        self.step = functions["fmi2DoStep"]
+
+    def _bind_fmi3(self):
+        functions = self.fmu._functions
+        self.get_name, self.set_name = "fmi3GetFloat64", "fmi3SetFloat64"
+        self.step_name = "fmi3DoStep"
+        get = _GET_FLOAT64_AT(cast(functions["fmi3GetFloat64"], c_void_p).value)
+        set_ = functions["fmi3SetFloat64"]
+        do_step = functions["fmi3DoStep"]
+        event, terminate, early, last = c_bool(), c_bool(), c_bool(), c_double()
+        flags = (byref(event), byref(terminate), byref(early), byref(last))
+        name = self.name
+
+        def step(c, t, h, no_set_state_before):
+            status = do_step(c, t, h, no_set_state_before, *flags)
+            if terminate.value:
+                raise MasterError(f"{name}: the FMU asked to terminate the simulation at "
+                                  f"t = {t + h:.6g} s{self.last_message()}")
+            return status
+
+        self.get = lambda c, vr, n, address: get(c, vr, n, address, n)
+        self.set = lambda c, vr, n, buffer: set_(c, vr, n, buffer, n)
+        self.step = step
 
     def _log(self, env, instance, status, category, message):
         if status > _OK_OR_WARNING:
             self.messages.append(message.decode("utf-8", "replace"))
 
+    def _log3(self, env, status, category, message):
+        self._log(env, None, status, category, message)
+
     def last_message(self):
         """The FMU's last error message, or an empty string."""
         return f": {self.messages[-1]}" if self.messages else ""
 
+    def enter_initialization(self, start, stop):
+        """setupExperiment and enterInitializationMode (FMI 3.0: one call)."""
+        if self.fmi == 2:
+            self.fmu.setupExperiment(startTime=start, stopTime=stop)
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(startTime=start, stopTime=stop)
+
     def read(self):
         """Read every Real output into ``out_buf`` (once until the next input change)."""
         if not self.fresh:
-            status = self._get(self._c, self.out_vr, len(self.outputs), self.out_buf)
+            status = self.get(self._c, self.out_vr, len(self.outputs), addressof(self.out_buf))
             if status > _OK_OR_WARNING:
-                raise MasterError(f"{self.name}: fmi2GetReal failed with status {status}"
+                raise MasterError(f"{self.name}: {self.get_name} failed with status {status}"
                                   f"{self.last_message()}")
             self.fresh = True
         return self.out_buf
@@ -180,10 +235,11 @@ class _Component:
 
 
 _GET_REAL_AT = CFUNCTYPE(c_int, c_void_p, POINTER(c_uint), c_size_t, c_void_p)
+_GET_FLOAT64_AT = CFUNCTYPE(c_int, c_void_p, POINTER(c_uint), c_size_t, c_void_p, c_size_t)
 
 
 class _Link:
-    """All connections into one destination component, set with one fmi2SetReal."""
+    """All connections into one destination component, set with one fmi2SetReal/fmi3SetFloat64."""
 
     def __init__(self, dst, sources, dst_vrs):
         self.dst = dst
@@ -203,9 +259,9 @@ class _Link:
                 buf[i] = values[j]
 
     def apply(self):
-        status = self.dst._set(self.dst._c, self.vr, self.n, self.buf)
+        status = self.dst.set(self.dst._c, self.vr, self.n, self.buf)
         if status > _OK_OR_WARNING:
-            raise MasterError(f"{self.dst.name}: fmi2SetReal failed with status {status}"
+            raise MasterError(f"{self.dst.name}: {self.dst.set_name} failed with status {status}"
                               f"{self.dst.last_message()}")
         if self.dst.feedthrough:
             self.dst.fresh = False
@@ -297,7 +353,6 @@ class CoSimulation:
             if name not in comps:
                 raise MasterError(f"parameters given for unknown component {name!r}")
         for name, c in comps.items():
-            c.fmu.setupExperiment(startTime=start, stopTime=stop)
             values = dict(self.parameters.get(name, {}))
             for var in values:
                 v = c.vars.get(var)
@@ -305,7 +360,7 @@ class CoSimulation:
                     raise MasterError(f"{name} has no parameter {var!r}")
             apply_start_values(c.fmu, c.md, values)
             try:
-                c.fmu.enterInitializationMode()
+                c.enter_initialization(start, stop)
             except Exception as err:
                 raise MasterError(f"{name}: enterInitializationMode failed: {err}") from None
         if self.initial_exchange:   # consistent initial inputs, resolved in Gauss-Seidel order
@@ -331,12 +386,12 @@ class CoSimulation:
         m = len(clist)
         nout = [len(c.outputs) for c in clist]
         recs = [(c_double * max(1, no * (n + 1)))() for no in nout]
-        gets, handles = [c._get_at for c in clist], [c._c for c in clist]
+        gets, handles = [c.get for c in clist], [c._c for c in clist]
         addr = [addressof(r) for r in recs]
-        ovrs, dosteps = [c.out_vr for c in clist], [c._step for c in clist]
+        ovrs, dosteps = [c.out_vr for c in clist], [c.step for c in clist]
         feed = [c.feedthrough for c in clist]
         specs = [(where[link.dst.name], [(where[s.name], pairs) for s, pairs in link.groups],
-                  link.dst._set, link.dst._c, link.vr, link.n, link.buf) for link in links]
+                  link.dst.set, link.dst._c, link.vr, link.n, link.buf) for link in links]
         watch = None
         if stop_when is not None:
             w_comp, w_var, w_limit = stop_when
@@ -348,9 +403,11 @@ class CoSimulation:
         report = max(1, n // 100)
         status, message, recorded = "ok", "", 0
 
-        def fail(i, what, st):
+        def fail(i, what, st, where=""):
             c = clist[i]
-            raise MasterError(f"{c.name}: {what} failed with status {st}{c.last_message()}")
+            name = {"get": c.get_name, "set": c.set_name, "step": c.step_name}[what]
+            raise MasterError(f"{c.name}: {name}{where} failed with status {st}"
+                              f"{c.last_message()}")
 
         try:
             for k in range(n + 1):
@@ -360,14 +417,14 @@ class CoSimulation:
                     for i in range(m):
                         st = gets[i](handles[i], ovrs[i], nout[i], addr[i] + 8 * k * nout[i])
                         if st > 1:
-                            fail(i, "fmi2GetReal", st)
+                            fail(i, "get", st)
                 for d, groups, setf, dh, vr, nvr, buf in specs:
                     for si, pairs in groups:
                         base = k * nout[si]
                         if not (jacobi or fresh[si]):
                             st = gets[si](handles[si], ovrs[si], nout[si], addr[si] + 8 * base)
                             if st > 1:
-                                fail(si, "fmi2GetReal", st)
+                                fail(si, "get", st)
                             fresh[si] = True
                         r = recs[si]
                         for i, j in pairs:
@@ -375,20 +432,20 @@ class CoSimulation:
                     if not jacobi:
                         st = setf(dh, vr, nvr, buf)
                         if st > 1:
-                            fail(d, "fmi2SetReal", st)
+                            fail(d, "set", st)
                         if feed[d]:
                             fresh[d] = False
                 if jacobi:
                     for d, groups, setf, dh, vr, nvr, buf in specs:
                         st = setf(dh, vr, nvr, buf)
                         if st > 1:
-                            fail(d, "fmi2SetReal", st)
+                            fail(d, "set", st)
                 else:
                     for i in range(m):
                         if not fresh[i]:
                             st = gets[i](handles[i], ovrs[i], nout[i], addr[i] + 8 * k * nout[i])
                             if st > 1:
-                                fail(i, "fmi2GetReal", st)
+                                fail(i, "get", st)
                 recorded = k + 1                   # row k is complete
                 if watch is not None:
                     value = watch[0][k * watch[1] + watch[2]]
@@ -402,7 +459,7 @@ class CoSimulation:
                 for i in range(m):
                     st = dosteps[i](handles[i], t, step, 1)
                     if st > 1:
-                        fail(i, f"fmi2DoStep at t = {t:.6g} s", st)
+                        fail(i, "step", st, f" at t = {t:.6g} s")
                 if progress is not None and k % report == 0:
                     progress(k, n)
         except MasterError as err:

@@ -68,13 +68,16 @@ def simulate(scenario, run, fmus=None, step=None, stop=None, order=GAUSS_SEIDEL,
 
 
 def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, stop=None,
-                 order=GAUSS_SEIDEL, show_progress=True):
+                 order=GAUSS_SEIDEL, show_progress=True, fmi=2):
     """Run every controller of a scenario; write CSVs, ``metrics.json`` and figures.
+
+    ``fmi`` selects the FMUs: 2 (FMI 2.0, pythonfmu) or 3 (FMI 3.0, pythonfmu3), built
+    into ``fmu_dir`` when missing or stale.
 
     Returns ``{"results": {run: array}, "metrics": {run: dict}, "dir": Path,
     "status": "ok" | "error"}``.
     """
-    fmus = ensure_fmus(fmu_dir)
+    fmus = ensure_fmus(fmu_dir, fmi)
     target = Path(out_dir) / scenario.name
     theta = scenario.true_theta()
     results, mets, status, t0 = {}, {}, "ok", time.perf_counter()
@@ -90,7 +93,7 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
         write_csv(target / f"{run}.csv", data)
     elapsed = time.perf_counter() - t0
     summary = {"scenario": scenario.name, "title": scenario.title, "thesis": scenario.thesis,
-               "status": status, "master": order,
+               "status": status, "master": order, "fmi": f"{fmi}.0",
                "step": scenario.step if step is None else step,
                "stop": scenario.stop if stop is None else stop,
                "theta_true": theta, "wall_time_s": round(elapsed, 3), "runs": mets}

@@ -1,15 +1,13 @@
-"""Helpers shared by the pythonfmu slaves: variables with units, unit definitions.
+"""What every slave shares, independent of the FMI version: variables, caches, refusal, state.
 
-Runs inside the FMUs (standard library and pythonfmu only).
+Runs inside the FMUs and imports nothing but the standard library. The FMI bindings
+(``fmu_fmi2.Fmi2Slave`` on pythonfmu, ``fmu_fmi3.Fmi3Slave`` on pythonfmu3) put this logic
+on their package's slave class and supply the version-specific parts: ``_variable`` (the
+package's variable classes), ``_ERROR`` (the error status) and the FMI function names.
 """
 import math
-from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer
-from pythonfmu import Real as _Real
-from pythonfmu.enums import Fmi2Status
-
-#: SI base-unit exponents of every unit used by the FMUs (FMI 2.0 UnitDefinitions).
+#: SI base-unit exponents of every unit used by the FMUs (UnitDefinitions, FMI 2.0 and 3.0).
 UNITS = {
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
@@ -31,85 +29,89 @@ UNITS = {
     "1": {},
 }
 
-
-class Real(_Real):
-    """pythonfmu Real with a ``unit`` attribute."""
-
-    def __init__(self, name, unit=None, **kwargs):
-        super().__init__(name, **kwargs)
-        if unit is not None and unit not in UNITS:
-            raise ValueError(f"unit {unit!r} of {name} has no definition")
-        self.unit = unit
-
-    def to_xml(self):
-        node = super().to_xml()
-        if self.unit is not None:
-            node.find("Real").set("unit", self.unit)
-        return node
+#: Model metadata the bindings copy into the model description.
+METADATA = ("author", "description", "version", "license", "copyright")
 
 
-class Slave(Fmi2Slave):
-    """Fmi2Slave that writes UnitDefinitions and offers one-line variable registration.
+class SlaveLogic:
+    """Version-neutral slave behaviour; mixed in before the FMI binding's slave class.
 
     A refused configuration is logged with status error (naming the parameter and the rule)
-    and every later step is refused (fmi2Discard). pythonfmu turns a Python exception into
-    fmi2Fatal, drops the queued log messages and, after many such exceptions, corrupted the
-    interpreter in our property-based tests, so no slave callback raises: they log and
+    and every later step is refused (discard). pythonfmu turns a Python exception into a
+    fatal status, drops the queued log messages and, after many such exceptions, corrupted
+    the interpreter in our property-based tests, so no slave callback raises: they log and
     refuse instead.
+
+    Inputs live in the list ``self.inputs`` and outputs come from one tuple computed by
+    ``self._outputs()`` and cached in ``self._out`` until an input or the state changes;
+    the bindings' block getters and setters serve whole blocks of them without a Python
+    call per variable.
     """
 
     error = None
-
-    # Inputs live in the list ``self.inputs`` and outputs come from one tuple computed by
-    # ``self._outputs()`` and cached in ``self._out`` until an input or the state changes;
-    # get_real/set_real serve whole blocks of them without a Python call per variable.
     _out = None
     #: False when the outputs do not depend on the inputs (no direct feedthrough).
     outputs_follow_inputs = True
+    #: (start time, stop time, step size) of the default experiment [s].
+    experiment = (0.0, 20.0, 1e-3)
+    #: Attribute names of the internal state saved with the FMU state besides the variables.
+    internal_state = ()
 
+    # -- registration ------------------------------------------------------------------
     def real_inputs(self, spec):
         """Register Real inputs ``[(name, unit, description)]``, stored in ``self.inputs``."""
         self.inputs = [0.0] * len(spec)
         self._input_index = {}
         for i, (name, unit, text) in enumerate(spec):
-            self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous,
-                                        description=text, getter=lambda i=i: self.inputs[i],
-                                        setter=lambda v, i=i: self._set_input(i, v)))
-            self._input_index[self.vars[len(self.vars) - 1].value_reference] = i
+            var = self._variable("real", name, unit=unit, causality="input",
+                                 variability="continuous", description=text,
+                                 getter=lambda i=i: self.inputs[i],
+                                 setter=lambda v, i=i: self._set_input(i, v))
+            self.register_variable(var)
+            self._input_index[var.value_reference] = i
 
     def real_outputs(self, spec):
         """Register Real outputs ``[(name, unit, description)]``, served from ``_outputs()``."""
         self._output_index = {}
         for i, (name, unit, text) in enumerate(spec):
-            self.register_variable(Real(name, unit=unit, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.exact, description=text,
-                                        getter=lambda i=i: self._outputs()[i]))
-            self._output_index[self.vars[len(self.vars) - 1].value_reference] = i
+            var = self._variable("real", name, unit=unit, causality="output",
+                                 variability="continuous", initial="exact", description=text,
+                                 getter=lambda i=i: self._outputs()[i])
+            self.register_variable(var)
+            self._output_index[var.value_reference] = i
 
+    def parameter(self, name, unit, description, kind="real"):
+        """Register a fixed parameter stored in the attribute of the same name.
+
+        ``kind`` is ``"real"``, ``"integer"`` or ``"boolean"``.
+        """
+        self.register_variable(self._variable(kind, name, unit=unit, causality="parameter",
+                                              variability="fixed", initial="exact",
+                                              description=description))
+
+    # -- block access (the bindings route their get/set functions here) -------------------
     def _set_input(self, i, value):
         self.inputs[i] = value
         if self.outputs_follow_inputs:
             self._out = None
 
-    def get_real(self, vrs):
+    def _get_reals(self, vrs, fallback):
         index = self._output_index
         try:
             positions = [index[vr] for vr in vrs]
         except KeyError:
-            return super().get_real(vrs)        # parameters, inputs; TypeError if not Real
+            return fallback(vrs)                # parameters, inputs; TypeError if not Real
         out = self._outputs()
         return [out[j] for j in positions]
 
-    def set_real(self, vrs, values):
+    def _set_reals(self, vrs, values, fallback):
         index, inputs = self._input_index, self.inputs
         try:
             positions = [index[vr] for vr in vrs]
         except KeyError:
             positions = None
         if positions is None:                   # parameters: outputs may depend on them
-            super().set_real(vrs, values)
+            fallback(vrs, values)
         else:
             for j, value in zip(positions, values):
                 inputs[j] = value
@@ -120,27 +122,31 @@ class Slave(Fmi2Slave):
         self._out = None
 
     def _log_bad_inputs(self):
-        names = [v.name for v in self.vars.values() if v.causality == Fmi2Causality.input]
+        names = [v.name for v in self.vars.values() if v.value_reference in self._input_index]
         bad = [f"{n} = {x!r}" for n, x in zip(names, self.inputs) if not math.isfinite(x)]
-        self.log(f"{self.modelName}: input {', '.join(bad) or '(sum)'} is not finite: "
-                 "the next step is refused",
-                 Fmi2Status.error)
+        self.log_error(f"{self.modelName}: input {', '.join(bad) or '(sum)'} is not finite: "
+                       "the next step is refused")
 
-    def set_integer(self, vrs, values):
-        super().set_integer(vrs, values)
-        self._out = None
-
-    def set_boolean(self, vrs, values):
-        super().set_boolean(vrs, values)
-        self._out = None
+    # -- errors ----------------------------------------------------------------------------
+    def log_error(self, message):
+        """Queue ``message`` for the host's logger with status error."""
+        self.log(message, self._ERROR)
 
     def refuse(self, message):
         """Log ``message`` with status error and refuse all further steps."""
         self.error = message
-        self.log(f"{self.modelName}: {message}", Fmi2Status.error)
+        self.log_error(f"{self.modelName}: {message}")
 
-    #: Attribute names of the internal state saved by fmi2GetFMUstate besides the variables.
-    internal_state = ()
+    def step_refused(self):
+        """True (after logging why) when the instance must not step."""
+        if self.error is not None:
+            self.log_error(f"{self.modelName}: step refused: {self.error}")
+            return True
+        return False
+
+    # -- experiment and FMU state -------------------------------------------------------------
+    def start_experiment(self, start_time):
+        """The host announced the start time [s] (fmi2SetupExperiment, fmi3EnterInitializationMode)."""
 
     def _get_fmu_state(self):
         """Variables and internal state (pythonfmu saves registered variables only)."""
@@ -161,39 +167,10 @@ class Slave(Fmi2Slave):
     def restored(self):
         """Rebuild what is derived from parameters after a state was restored."""
 
-    def step_refused(self):
-        """True (after logging why) when the instance must not step."""
-        if self.error is not None:
-            self.log(f"{self.modelName}: step refused: {self.error}", Fmi2Status.error)
-            return True
-        return False
+    def used_units(self):
+        """Sorted names of the units the registered variables use."""
+        return sorted({v.unit for v in self.vars.values() if getattr(v, "unit", None)})
 
-    def to_xml(self, model_options=dict()):
-        root = super().to_xml(model_options)
-        used = sorted({v.unit for v in self.vars.values() if getattr(v, "unit", None)})
-        if used:
-            defs = Element("UnitDefinitions")
-            for name in used:
-                unit = SubElement(defs, "Unit", name=name)
-                SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
-            children = list(root)
-            index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
-            root.insert(index, defs)
-        # output dependencies: on the inputs (direct feedthrough) or on none of them
-        inputs = [str(i + 1) for i, v in enumerate(self.vars.values())
-                  if v.causality == Fmi2Causality.input]
-        deps = " ".join(inputs) if self.outputs_follow_inputs else ""
-        for unknown in root.iter("Unknown"):
-            unknown.set("dependencies", deps)
-        return root
-
-    def parameter(self, name, unit, description, kind=Real, **kwargs):
-        """Register a fixed parameter stored in the attribute of the same name."""
-        extra = {"unit": unit} if kind is Real else {}
-        self.register_variable(kind(name, causality=Fmi2Causality.parameter,
-                                    variability=Fmi2Variability.fixed,
-                                    initial=Fmi2Initial.exact, description=description,
-                                    **extra, **kwargs))
-
-
-__all__ = ["Boolean", "Integer", "Real", "Slave"]
+    def _check_unit(self, name, unit):
+        if unit is not None and unit not in UNITS:
+            raise ValueError(f"unit {unit!r} of {name} has no definition")

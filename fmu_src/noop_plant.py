@@ -1,9 +1,9 @@
 """NoopPlant: the IWIPPlant interface with no model, a benchmark floor for the FMI calls.
 
-Built on the same slave base as IWIPPlant (fmu_common.Slave), so the floor carries the same
+Built on the same FMI 2.0 slave base as IWIPPlant (fmu_fmi2.Fmi2Slave), so the floor carries the same
 variable plumbing and only the model work is missing.
 """
-from fmu_common import Slave
+from fmu_fmi2 import Fmi2Slave
 
 OUTPUTS = tuple((n, "1", f"no-op output {n}") for n in
                 ("q1", "q2", "p1", "p2", "theta1", "theta2", "dq1", "dq2", "H",
@@ -11,7 +11,7 @@ OUTPUTS = tuple((n, "1", f"no-op output {n}") for n in
 _ZEROS = (0.0,) * len(OUTPUTS)
 
 
-class NoopPlant(Slave):
+class NoopPlant(Fmi2Slave):
     """Input u, the plant's eleven outputs, a do_step that does nothing."""
 
     description = "benchmark floor: IWIPPlant's variables, no computation"

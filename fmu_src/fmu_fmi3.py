@@ -1,0 +1,77 @@
+"""FMI 3.0 binding of the slaves: :class:`fmu_common.SlaveLogic` on pythonfmu3's Fmi3Slave.
+
+Runs inside the FMI 3.0 FMUs (standard library and pythonfmu3 only). Adds what FMI 3.0
+needs beyond pythonfmu3: the independent variable ``time``, UnitDefinitions for the units
+the variables use, output dependencies (value references) in ModelStructure, and the
+model metadata given as class attributes.
+
+The class is called ``Fmi3Slave`` like pythonfmu3's own: pythonfmu3's loader finds the
+slave class of an FMU by looking for ``Fmi3Slave`` in its ``class`` line.
+"""
+from pythonfmu3 import (Boolean, DefaultExperiment, Fmi3Causality, Fmi3Initial,
+                        Fmi3Slave as _Base, Fmi3Status, Fmi3Variability, Float64, Int32, Unit)
+
+from fmu_common import METADATA, UNITS, SlaveLogic
+
+_KINDS = {"real": Float64, "integer": Int32, "boolean": Boolean}
+
+
+class Fmi3Slave(SlaveLogic, _Base):
+    """A pythonfmu3 FMI 3.0 slave with the project's shared slave logic."""
+
+    _ERROR = Fmi3Status.error
+    fmi_version = 3
+    time = 0.0
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for attr in METADATA:                  # pythonfmu3 resets them on the instance
+            if getattr(type(self), attr, None) is not None:
+                setattr(self, attr, getattr(type(self), attr))
+        start, stop, step = self.experiment
+        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop,
+                                                    step_size=step)
+        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                       variability=Fmi3Variability.continuous, unit="s",
+                                       description="simulation time",
+                                       getter=lambda: self.time, setter=None))
+
+    def _variable(self, kind, name, unit=None, causality=None, variability=None,
+                  initial=None, **kwargs):
+        extra = {}
+        if kind == "real":
+            self._check_unit(name, unit)
+            extra["unit"] = unit
+        return _KINDS[kind](name, causality=getattr(Fmi3Causality, causality),
+                            variability=getattr(Fmi3Variability, variability),
+                            initial=getattr(Fmi3Initial, initial) if initial else None,
+                            **extra, **kwargs)
+
+    def get_float64(self, vrs):
+        return self._get_reals(vrs, super().get_float64)
+
+    def set_float64(self, vrs, values):
+        self._set_reals(vrs, values, super().set_float64)
+
+    def set_int32(self, vrs, values):
+        super().set_int32(vrs, values)
+        self._out = None
+
+    def set_boolean(self, vrs, values):
+        super().set_boolean(vrs, values)
+        self._out = None
+
+    def setup_experiment(self, start_time):
+        self.start_experiment(start_time)
+
+    def to_xml(self, model_options=dict()):
+        self.register_units([Unit(name, **UNITS[name]) for name in self.used_units()])
+        root = super().to_xml(model_options)
+        # output dependencies: on the inputs (direct feedthrough) or on none of them
+        inputs = [str(v.value_reference) for v in self.vars.values()
+                  if v.causality == Fmi3Causality.input]
+        deps = " ".join(inputs) if self.outputs_follow_inputs else ""
+        structure = root.find("ModelStructure")
+        for output in structure.iter("Output"):
+            output.set("dependencies", deps)
+        return root
