@@ -1,6 +1,7 @@
 """One FMU instance through fmpy's low-level API, for tests that drive FMI calls by hand."""
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 from fmpy.simulation import apply_start_values
 
 from cosim.master import release
@@ -8,17 +9,67 @@ from cosim.master import release
 _EXTRACTED = {}
 
 
+class Fmi3AsFmi2:
+    """An fmpy FMU3Slave answering to the FMI 2.0 method names the tests use.
+
+    getReal/setReal are fmi3GetFloat64/SetFloat64, setInteger is fmi3SetInt32, the FMU-state
+    functions take their FMI 3.0 names, and setupExperiment only records the start time that
+    fmi3EnterInitializationMode takes. Everything else goes to the FMU3Slave.
+    """
+
+    def __init__(self, fmu):
+        self._fmu = fmu
+        self._start = 0.0
+
+    def __getattr__(self, name):
+        return getattr(self._fmu, name)
+
+    def getReal(self, vrs):
+        return self._fmu.getFloat64(vrs)
+
+    def setReal(self, vrs, values):
+        self._fmu.setFloat64(vrs, values)
+
+    def setInteger(self, vrs, values):
+        self._fmu.setInt32(vrs, values)
+
+    def setupExperiment(self, startTime=0.0, stopTime=None):
+        self._start = startTime
+
+    def enterInitializationMode(self):
+        self._fmu.enterInitializationMode(startTime=self._start)
+
+    def getFMUstate(self):
+        return self._fmu.getFMUState()
+
+    def setFMUstate(self, state):
+        self._fmu.setFMUState(state)
+
+    def serializeFMUstate(self, state):
+        return self._fmu.serializeFMUState(state)
+
+    def deSerializeFMUstate(self, blob):
+        return self._fmu.deserializeFMUState(blob)
+
+
 def open_fmu(path, name="probe", parameters=None, initialize=True):
-    """``(fmu, vr)``: an instantiated FMU2Slave with ``parameters`` applied by name (fmpy's
+    """``(fmu, vr)``: an instantiated FMU with ``parameters`` applied by name (fmpy's
     apply_start_values) and, if ``initialize``, initialisation done. ``vr`` maps names to
-    value references. Free it with :func:`cosim.master.release`."""
+    value references. An FMI 3.0 FMU comes wrapped in :class:`Fmi3AsFmi2`. Free it with
+    :func:`cosim.master.release`."""
     path = str(path)
     if path not in _EXTRACTED:
         _EXTRACTED[path] = (read_model_description(path), extract(path))
     md, unzipdir = _EXTRACTED[path]
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-    fmu.instantiate()
+    kwargs = dict(guid=md.guid, unzipDirectory=unzipdir,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    if md.fmiVersion.startswith("3"):
+        raw = FMU3Slave(**kwargs)
+        raw.instantiate()
+        fmu = Fmi3AsFmi2(raw)
+    else:
+        fmu = FMU2Slave(**kwargs)
+        fmu.instantiate()
     vr = {v.name: v.valueReference for v in md.modelVariables}
     if initialize:
         fmu.setupExperiment(startTime=0.0)

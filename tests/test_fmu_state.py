@@ -1,4 +1,5 @@
-"""FMU state: fmi2GetFMUstate/SetFMUstate and serialization roll a closed loop back exactly."""
+"""FMU state: fmi2GetFMUstate/SetFMUstate (fmi3GetFMUState/SetFMUState) and serialization
+roll a closed loop back exactly, for the FMI 2.0 and the FMI 3.0 FMUs."""
 import numpy as np
 import pytest
 
@@ -43,8 +44,8 @@ def scenario():
     return scenarios.load("sim2")
 
 
-def test_rollback_reproduces_the_run_exactly(fmus, scenario):
-    loop = Loop(fmus, scenario)
+def test_rollback_reproduces_the_run_exactly(any_fmus, scenario):
+    loop = Loop(any_fmus, scenario)
     try:
         loop.run(500)
         saved = {k: fmu.getFMUstate() for k, (fmu, _) in loop.units.items()}
@@ -60,8 +61,8 @@ def test_rollback_reproduces_the_run_exactly(fmus, scenario):
         loop.free()
 
 
-def test_serialized_state_restores_in_a_fresh_instance(fmus, scenario):
-    loop = Loop(fmus, scenario)
+def test_serialized_state_restores_in_a_fresh_instance(any_fmus, scenario):
+    loop = Loop(any_fmus, scenario)
     try:
         loop.run(800)
         blobs = {k: fmu.serializeFMUstate(fmu.getFMUstate()) for k, (fmu, _) in loop.units.items()}
@@ -69,7 +70,7 @@ def test_serialized_state_restores_in_a_fresh_instance(fmus, scenario):
         reference = loop.run(400)
     finally:
         loop.free()
-    fresh = Loop(fmus, scenarios.load("sim1"), run="standard")     # other parameters on purpose
+    fresh = Loop(any_fmus, scenarios.load("sim1"), run="standard")     # other parameters on purpose
     try:
         for k, (fmu, _) in fresh.units.items():
             fmu.setFMUstate(fmu.deSerializeFMUstate(blobs[k]))

@@ -28,33 +28,38 @@ CONTROLLER_INTERFACE = {
 
 
 @pytest.mark.parametrize("name", ["IWIPPlant", "AdaptiveIDAPBC"])
-def test_fmpy_validation_reports_nothing(fmus, name):
-    assert validate_fmu(str(fmus[name])) == []
+def test_fmpy_validation_reports_nothing(any_fmus, name):
+    assert validate_fmu(str(any_fmus[name])) == []
 
 
 @pytest.mark.parametrize("name, interface", [("IWIPPlant", PLANT_INTERFACE),
                                              ("AdaptiveIDAPBC", CONTROLLER_INTERFACE)])
-def test_interface_of_design_card(fmus, name, interface):
-    md = read_model_description(str(fmus[name]))
+def test_interface_of_design_card(any_fmus, name, interface):
+    md = read_model_description(str(any_fmus[name]))
+    fmi3 = md.fmiVersion == "3.0"
     for causality, names in interface.items():
         found = [v.name for v in md.modelVariables if v.causality == causality]
         assert sorted(found) == sorted(names), causality
     units = {u.name for u in md.unitDefinitions}
     for v in md.modelVariables:
         assert v.description, v.name
-        assert v.start is not None, v.name
-        if v.type == "Real":
+        if v.causality != "independent":       # FMI 3.0: time, which must not have a start
+            assert v.start is not None, v.name
+        if v.type in ("Real", "Float64"):
             assert v.unit in units, v.name
+    assert [v.name for v in md.modelVariables if v.causality == "independent"] == (
+        ["time"] if fmi3 else [])
     assert md.coSimulation.needsExecutionTool is False
     assert md.defaultExperiment.stepSize == "0.001" or float(md.defaultExperiment.stepSize) == 1e-3
     types = {v.name: v.type for v in md.modelVariables}
     if name == "AdaptiveIDAPBC":
-        assert types["adaptive"] == "Boolean" and types["phi"] == "Integer"
+        assert types["adaptive"] == "Boolean"
+        assert types["phi"] == ("Int32" if fmi3 else "Integer")
 
 
-def test_plant_under_simulate_fmu_matches_plant_model(fmus):
+def test_plant_under_simulate_fmu_matches_plant_model(any_fmus):
     """fmpy's own driver (output_interval is the communication step for CS)."""
-    res = isolated(simulate_fmu, str(fmus["IWIPPlant"]), start_values={"A": 0.8, "q1_0": 0.1},
+    res = isolated(simulate_fmu, str(any_fmus["IWIPPlant"]), start_values={"A": 0.8, "q1_0": 0.1},
                    stop_time=1.0, output_interval=1e-3)
     params = IWIPParameters(A=0.8)
     integ, x = Integrator(params), (0.1, 0.0, 0.0, 0.0)
@@ -65,10 +70,10 @@ def test_plant_under_simulate_fmu_matches_plant_model(fmus):
     np.testing.assert_allclose(res["theta2"], res["q2"] - res["q1"], atol=1e-15)
 
 
-def test_controller_under_simulate_fmu(fmus):
+def test_controller_under_simulate_fmu(any_fmus):
     """Held inputs: u = u_ida constant; theta_hat integrates K Phi yd exactly over steps."""
     start = {"q1": 0.1, "q2": 0.5, "p1": 0.002, "p2": -0.01, "phi": 2, "K": 1e-3}
-    res = isolated(simulate_fmu, str(fmus["AdaptiveIDAPBC"]), start_values=start,
+    res = isolated(simulate_fmu, str(any_fmus["AdaptiveIDAPBC"]), start_values=start,
                    stop_time=0.5, output_interval=1e-3)
     law = Law(IDAPBCDesign(), phi=2, K=1e-3)
     x = (0.1, 0.5, 0.002, -0.01)
@@ -78,9 +83,9 @@ def test_controller_under_simulate_fmu(fmus):
     np.testing.assert_allclose(res["u"], res["u_ida"] + res["u_adapt"], rtol=1e-14)
 
 
-def test_controller_has_direct_feedthrough(fmus):
+def test_controller_has_direct_feedthrough(any_fmus):
     """u read right after setting the inputs reflects them (no step needed)."""
-    fmu, vr = open_fmu(fmus["AdaptiveIDAPBC"], parameters={"phi": 1, "theta_hat_0": 0.3})
+    fmu, vr = open_fmu(any_fmus["AdaptiveIDAPBC"], parameters={"phi": 1, "theta_hat_0": 0.3})
     try:
         d = IDAPBCDesign()
         for x in ((0.2, 0.0, 0.0, 0.0), (-0.05, 3.0, 0.001, 0.02)):
@@ -118,3 +123,23 @@ def test_physical_input_coordinates_give_the_same_loop(fmus):
     for v in ("q1", "p1", "u", "theta_hat"):
         np.testing.assert_allclose(runs["physical"][v], runs["q, p"][v], rtol=1e-9, atol=1e-12)
     assert abs(runs["q, p"]["q1"][-1]) < 0.05         # the loop is the stabilised one
+
+
+def test_many_fmi2_instances_in_one_process_keep_the_slave_module_alive(fmus, fmus3):
+    """pythonfmu 0.7.0 drops one reference to the slave module's namespace per
+    fmi2Instantiate (PythonFMU issue #228); without fmu_fmi2's guard the third instance of
+    the plant failed with "module has no attribute 'IWIPPlant'", once an FMI 3.0 instance
+    had reused the freed memory. Measured here: the namespace's reference count is the same
+    after every instance."""
+    import sys
+
+    counts = []
+    for k in range(12):
+        for path in (fmus["IWIPPlant"], fmus3["IWIPPlant"]):
+            fmu, vr = open_fmu(path, f"many{k}")
+            assert fmu.getReal([vr["q1"]]) == [0.2]
+            fmu.terminate()
+            release(fmu)
+        counts.append(sys.getrefcount(vars(sys.modules["iwip_plant"])))
+    assert sys.modules["iwip_plant"].IWIPPlant.__name__ == "IWIPPlant"
+    assert len(set(counts[1:])) == 1, counts

@@ -23,6 +23,11 @@ def controller(fmus):
     return fmus["AdaptiveIDAPBC"]
 
 
+@pytest.fixture(scope="module")
+def controller3(fmus3):
+    return fmus3["AdaptiveIDAPBC"]
+
+
 def _run(path, params, inputs):
     fmu, vr = open_fmu(path, "prop", initialize=False)
     outs = [vr[n] for n in ("u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd")]
@@ -63,9 +68,17 @@ def test_random_parameters_and_inputs_never_give_non_finite_ok_outputs(controlle
     _run(controller, params, inputs)
 
 
-def test_valid_configuration_is_checked_end_to_end(controller):
-    """The property above is not vacuous: a valid configuration reads outputs and steps every
-    time; a NaN input gives the fail-safe outputs (finite) and a refused step."""
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(params=PARAMS, inputs=INPUTS)
+def test_the_same_holds_for_the_fmi3_controller(controller3, params, inputs):
+    _run(controller3, params, inputs)
+
+
+@pytest.mark.parametrize("version", ["fmi2", "fmi3"])
+def test_valid_configuration_is_checked_end_to_end(controller, controller3, version):
+    """The properties above are not vacuous: a valid configuration reads outputs and steps
+    every time; a NaN input gives the fail-safe outputs (finite) and a refused step."""
+    controller = controller if version == "fmi2" else controller3
     assert _run(controller, {"phi": 1, "K": 1.0}, [(0.1, 0.0, 0.0, 0.0)] * 3) == (3, 3)
     assert _run(controller, {"phi": 1}, [(float("nan"), 0.0, 0.0, 0.0)]) == (1, 0)
     assert _run(controller, {"Kv": 0.0}, [(0.1, 0.0, 0.0, 0.0)]) == (1, 0)
