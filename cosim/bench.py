@@ -5,7 +5,8 @@ a. FMI floor: NoopPlant + NoopController (pythonfmu slaves with the same variabl
    same slave base as ours, doing nothing) in the same master loop, so the same FMI call
    pattern: 2 fmi2GetReal, 2 fmi2SetReal, 2 fmi2DoStep per step.
 b. direct loop: the FMUs' own plant integrator and control law in a Python loop (no FMI).
-c. our fmpy co-simulation of sim2 (adaptive), 60 s at h = 1 ms.
+c. our fmpy co-simulation of sim2 (adaptive), 60 s at h = 1 ms; c3. the same with the
+   FMI 3.0 FMUs (pythonfmu3), whose results equal c's.
 d. the monolithic scipy reference (continuous closed loop, DOP853).
 e. libcosim (libcosimpy) and ecos (ecospy), where installed.
 """
@@ -57,15 +58,21 @@ def _external_engines(fmus, scenario, stop, step, repeat):
     return rows
 
 
-def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print):
-    """Measure a-e; returns a dict of seconds, microseconds per step and ratios."""
+def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
+                  fmu3_dir=None):
+    """Measure a-e; returns a dict of seconds, microseconds per step and ratios.
+
+    The FMI 3.0 FMUs are built into ``fmu3_dir`` (default: ``fmu_dir`` + "3", dist/fmu3).
+    """
     fmus = ensure_fmus(fmu_dir)
+    fmus3 = ensure_fmus(fmu3_dir or Path(fmu_dir).with_name(Path(fmu_dir).name + "3"), fmi=3)
     noop = build_fmus(Path(fmu_dir) / "noop", scripts=NOOP_SCRIPTS)
     s = scenarios.load("sim2")
     n = int(round(stop / step))
     floor = CoSimulation({"plant": noop["NoopPlant"], "controller": noop["NoopController"]},
                          CONNECTIONS, {})
     cosim = closed_loop(s, "adaptive", fmus)
+    cosim3 = closed_loop(s, "adaptive", fmus3)
     rows = {}
     log(f"benchmark: sim2 adaptive, {stop:g} s at h = {step:g} s ({n} steps), best of {repeat}, "
         "interleaved")
@@ -73,6 +80,8 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print)
             ("b_direct", "b. direct Python loop (no FMI)",
              lambda: reference.direct_loop(s, "adaptive", stop, step)),
             ("c_cosim", "c. fmpy co-simulation (ours)", lambda: cosim.run(stop, step).merged()),
+            ("c3_cosim_fmi3", "c3. the same, FMI 3.0 FMUs",
+             lambda: cosim3.run(stop, step).merged()),
             ("d_scipy", "d. monolithic scipy reference",
              lambda: reference.continuous(s, "adaptive", stop, step)))
     best = {key: math.inf for key, _, _ in runs}
@@ -94,6 +103,7 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print)
             log(f"  e. {name:<37} {row['status']}")
         rows["e_" + name] = row
     c, b = rows["c_cosim"].pop("_out"), rows["b_direct"].pop("_out")
+    c3 = rows["c3_cosim_fmi3"].pop("_out")
     for key in ("a_floor", "d_scipy"):
         rows[key].pop("_out")
     diff = {f: float(np.max(np.abs(c[f] - b[f])) / max(1.0, float(np.max(np.abs(b[f])))))
@@ -103,11 +113,16 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print)
         "repeat": repeat, "rows": rows,
         "ratio_c_over_a": rows["c_cosim"]["seconds"] / rows["a_floor"]["seconds"],
         "ratio_c_over_b": rows["c_cosim"]["seconds"] / rows["b_direct"]["seconds"],
+        "ratio_c3_over_c": rows["c3_cosim_fmi3"]["seconds"] / rows["c_cosim"]["seconds"],
+        "fmi3_vs_fmi2_max_abs_difference": max(float(np.max(np.abs(c3[f] - c[f])))
+                                               for f in c.dtype.names),
         "cosim_vs_direct_max_relative_difference": max(diff.values()),
         "cosim_vs_direct_by_signal": diff,
     }
     log(f"  c/a = {result['ratio_c_over_a']:.2f}   c/b = {result['ratio_c_over_b']:.2f}   "
         f"max |c - b| / max(1, |b|) = {result['cosim_vs_direct_max_relative_difference']:.1e}")
+    log(f"  c3/c = {result['ratio_c3_over_c']:.2f}   max |c3 - c| = "
+        f"{result['fmi3_vs_fmi2_max_abs_difference']:.1e}")
     return result
 
 

@@ -95,23 +95,26 @@ class SlaveLogic:
         if self.outputs_follow_inputs:
             self._out = None
 
-    def _get_reals(self, vrs, fallback):
+    # The bindings use these two as their fmi2GetReal/fmi3GetFloat64 and SetReal/SetFloat64
+    # callbacks directly (no extra call per FMI call); ``_get_other_reals`` and
+    # ``_set_other_reals`` are their package's own methods, for parameters and the like.
+    def _get_reals(self, vrs):
         index = self._output_index
         try:
             positions = [index[vr] for vr in vrs]
         except KeyError:
-            return fallback(vrs)                # parameters, inputs; TypeError if not Real
+            return self._get_other_reals(vrs)   # parameters, inputs; TypeError if not Real
         out = self._outputs()
         return [out[j] for j in positions]
 
-    def _set_reals(self, vrs, values, fallback):
+    def _set_reals(self, vrs, values):
         index, inputs = self._input_index, self.inputs
         try:
             positions = [index[vr] for vr in vrs]
         except KeyError:
             positions = None
         if positions is None:                   # parameters: outputs may depend on them
-            fallback(vrs, values)
+            self._set_other_reals(vrs, values)
         else:
             for j, value in zip(positions, values):
                 inputs[j] = value

@@ -85,11 +85,10 @@ class Fmi2Slave(SlaveLogic, _Base):
                             initial=getattr(Fmi2Initial, initial) if initial else None,
                             **extra, **kwargs)
 
-    def get_real(self, vrs):
-        return self._get_reals(vrs, super().get_real)
-
-    def set_real(self, vrs, values):
-        self._set_reals(vrs, values, super().set_real)
+    get_real = SlaveLogic._get_reals
+    set_real = SlaveLogic._set_reals
+    _get_other_reals = _Base.get_real
+    _set_other_reals = _Base.set_real
 
     def set_integer(self, vrs, values):
         super().set_integer(vrs, values)

@@ -47,11 +47,10 @@ class Fmi3Slave(SlaveLogic, _Base):
                             initial=getattr(Fmi3Initial, initial) if initial else None,
                             **extra, **kwargs)
 
-    def get_float64(self, vrs):
-        return self._get_reals(vrs, super().get_float64)
-
-    def set_float64(self, vrs, values):
-        self._set_reals(vrs, values, super().set_float64)
+    get_float64 = SlaveLogic._get_reals
+    set_float64 = SlaveLogic._set_reals
+    _get_other_reals = _Base.get_float64
+    _set_other_reals = _Base.set_float64
 
     def set_int32(self, vrs, values):
         super().set_int32(vrs, values)

@@ -6,11 +6,12 @@ import numpy as np
 from cosim import bench, cli
 
 
-def test_benchmark_runs_and_cosimulation_equals_direct_loop(fmus, tmp_path):
+def test_benchmark_runs_and_cosimulation_equals_direct_loop(fmus, fmus3, tmp_path):
     fmu_dir = fmus["IWIPPlant"].parent
-    res = bench.run_benchmark(fmu_dir, stop=0.5, repeat=1, log=lambda *a: None)
+    res = bench.run_benchmark(fmu_dir, stop=0.5, repeat=1, log=lambda *a: None,
+                              fmu3_dir=fmus3["IWIPPlant"].parent)
     assert res["steps"] == 500
-    for key in ("a_floor", "b_direct", "c_cosim", "d_scipy"):
+    for key in ("a_floor", "b_direct", "c_cosim", "c3_cosim_fmi3", "d_scipy"):
         row = res["rows"][key]
         assert row["seconds"] > 0
         np.testing.assert_allclose(row["us_per_step"], row["seconds"] / 500 * 1e6)
@@ -18,6 +19,7 @@ def test_benchmark_runs_and_cosimulation_equals_direct_loop(fmus, tmp_path):
                                res["rows"]["c_cosim"]["seconds"] / res["rows"]["a_floor"]["seconds"])
     # the co-simulation computes exactly what the direct loop computes (measured 4e-15)
     assert res["cosim_vs_direct_max_relative_difference"] < 1e-12
+    assert res["fmi3_vs_fmi2_max_abs_difference"] == 0.0          # same logic, same floats
 
 
 def test_accuracy_study_is_first_order(fmus):
