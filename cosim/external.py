@@ -102,8 +102,15 @@ def _quiet_libcosim():
 ENGINES = {"libcosim": run_libcosim}
 
 
+_FMI2_TYPE = {"Float64": "Real", "Int32": "Integer"}
+
+
 def _typed_parameters(fmus, scenario, run):
-    """``[(component, name, type, value)]`` with each value cast to its FMI type."""
+    """``[(component, name, type, value)]`` with each value cast to its FMI type.
+
+    The type is given in FMI 2.0 terms (Real, Integer, Boolean), also for FMI 3.0 FMUs
+    (Float64, Int32, Boolean).
+    """
     from fmpy import read_model_description
 
     params = {"plant": scenario.plant_parameters(),
@@ -112,7 +119,7 @@ def _typed_parameters(fmus, scenario, run):
     for comp, values in params.items():
         md = _variables(read_model_description(str(fmus[COMPONENTS[comp]])))
         for name, value in values.items():
-            typ = md[name].type
+            typ = _FMI2_TYPE.get(md[name].type, md[name].type)
             cast = {"Real": float, "Integer": int, "Boolean": bool}[typ]
             out.append((comp, name, typ, cast(value)))
     return out

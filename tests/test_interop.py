@@ -84,6 +84,17 @@ def test_ecospy_equals_our_jacobi_master(fmus, sim2, ours):
 
 
 @pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
+def test_ecospy_runs_the_fmi3_fmus_like_the_fmi2_ones(fmus3, sim2, ours):
+    """ecos also imports FMI 3.0: with the FMI 3.0 pair it equals our Jacobi master run on
+    the FMI 2.0 pair, to rounding (measured: 0.0). libcosim is not tried: it has no FMI 3.0
+    support (libcosim issue #741), and libcosimpy 0.0.6 crashes in add_local_slave on one."""
+    ec = external.isolated(external.run_ecos, fmus3, sim2, "adaptive", STOP, STEP)
+    jac = ours["jacobi"]
+    for name in STATES:
+        assert np.max(np.abs(ec[name] - jac[name])) < 1e-12 * _scale(jac[name]), name
+
+
+@pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
 def test_ecos_command_line_runs_the_exported_ssp(ours, package, tmp_path):
     """A host that is not a Python process (libpython preloaded). Its CSV has six decimals,
     so the tolerance is half a unit of the sixth decimal plus rounding."""
