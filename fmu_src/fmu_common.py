@@ -2,8 +2,9 @@
 
 Runs inside the FMUs and imports nothing but the standard library. The FMI bindings
 (``fmu_fmi2.Fmi2Slave`` on pythonfmu, ``fmu_fmi3.Fmi3Slave`` on pythonfmu3) put this logic
-on their package's slave class and supply the version-specific parts: ``_variable`` (the
-package's variable classes), ``_ERROR`` (the error status) and the FMI function names.
+on their package's slave class and supply the version-specific parts: ``_KINDS`` and
+``_ENUMS`` (the package's variable classes and enumerations), ``_ERROR`` (the error status),
+``_DefaultExperiment`` and the FMI function names.
 """
 import math
 
@@ -58,6 +59,24 @@ class SlaveLogic:
     internal_state = ()
 
     # -- registration ------------------------------------------------------------------
+    def _variable(self, kind, name, unit=None, causality=None, variability=None,
+                  initial=None, **kwargs):
+        """A variable of the binding's package: ``kind`` "real", "integer" or "boolean";
+        ``causality``, ``variability`` and ``initial`` by their FMI names."""
+        causalities, variabilities, initials = self._ENUMS
+        extra = {}
+        if kind == "real":
+            self._check_unit(name, unit)
+            extra["unit"] = unit
+        return self._KINDS[kind](name, causality=getattr(causalities, causality),
+                                 variability=getattr(variabilities, variability),
+                                 initial=getattr(initials, initial) if initial else None,
+                                 **extra, **kwargs)
+
+    def _default_experiment(self):
+        start, stop, step = self.experiment
+        return self._DefaultExperiment(start_time=start, stop_time=stop, step_size=step)
+
     def real_inputs(self, spec):
         """Register Real inputs ``[(name, unit, description)]``, stored in ``self.inputs``."""
         self.inputs = [0.0] * len(spec)

@@ -61,6 +61,9 @@ class Fmi2Slave(SlaveLogic, _Base):
     """A pythonfmu FMI 2.0 slave with the project's shared slave logic."""
 
     _ERROR = Fmi2Status.error
+    _KINDS = _KINDS
+    _ENUMS = (Fmi2Causality, Fmi2Variability, Fmi2Initial)
+    _DefaultExperiment = DefaultExperiment
     fmi_version = 2
 
     def __init_subclass__(cls, **kwargs):
@@ -70,20 +73,7 @@ class Fmi2Slave(SlaveLogic, _Base):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         _hold_module_namespace(type(self))
-        start, stop, step = self.experiment
-        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop,
-                                                    step_size=step)
-
-    def _variable(self, kind, name, unit=None, causality=None, variability=None,
-                  initial=None, **kwargs):
-        extra = {}
-        if kind == "real":
-            self._check_unit(name, unit)
-            extra["unit"] = unit
-        return _KINDS[kind](name, causality=getattr(Fmi2Causality, causality),
-                            variability=getattr(Fmi2Variability, variability),
-                            initial=getattr(Fmi2Initial, initial) if initial else None,
-                            **extra, **kwargs)
+        self.default_experiment = self._default_experiment()
 
     get_real = SlaveLogic._get_reals
     set_real = SlaveLogic._set_reals

@@ -20,6 +20,9 @@ class Fmi3Slave(SlaveLogic, _Base):
     """A pythonfmu3 FMI 3.0 slave with the project's shared slave logic."""
 
     _ERROR = Fmi3Status.error
+    _KINDS = _KINDS
+    _ENUMS = (Fmi3Causality, Fmi3Variability, Fmi3Initial)
+    _DefaultExperiment = DefaultExperiment
     fmi_version = 3
     time = 0.0
 
@@ -28,24 +31,11 @@ class Fmi3Slave(SlaveLogic, _Base):
         for attr in METADATA:                  # pythonfmu3 resets them on the instance
             if getattr(type(self), attr, None) is not None:
                 setattr(self, attr, getattr(type(self), attr))
-        start, stop, step = self.experiment
-        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop,
-                                                    step_size=step)
+        self.default_experiment = self._default_experiment()
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,
                                        variability=Fmi3Variability.continuous, unit="s",
                                        description="simulation time",
                                        getter=lambda: self.time, setter=None))
-
-    def _variable(self, kind, name, unit=None, causality=None, variability=None,
-                  initial=None, **kwargs):
-        extra = {}
-        if kind == "real":
-            self._check_unit(name, unit)
-            extra["unit"] = unit
-        return _KINDS[kind](name, causality=getattr(Fmi3Causality, causality),
-                            variability=getattr(Fmi3Variability, variability),
-                            initial=getattr(Fmi3Initial, initial) if initial else None,
-                            **extra, **kwargs)
 
     get_float64 = SlaveLogic._get_reals
     set_float64 = SlaveLogic._set_reals
