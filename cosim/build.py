@@ -7,7 +7,10 @@ import io
 # resources/ (with an embedded copy of pythonfmu or pythonfmu3, without the binaries) on
 # sys.path, and a builder imported from that copy writes FMUs without binaries.
 from pythonfmu.builder import FmuBuilder as Fmi2Builder
-from pythonfmu3.builder import FmuBuilder as Fmi3Builder
+try:                                    # FMI 3.0 is the optional extra [fmi3]
+    from pythonfmu3.builder import FmuBuilder as Fmi3Builder
+except ImportError:
+    Fmi3Builder = None
 
 import controller
 import fmu_src
@@ -30,9 +33,13 @@ _BINDING = {2: "fmu_fmi2.py", 3: "fmu_fmi3.py"}
 _SLAVE_LOGIC = {"IWIPPlant": "plant_slave.py", "AdaptiveIDAPBC": "controller_slave.py"}
 
 
+class BuildError(RuntimeError):
+    """The FMUs cannot be built here; the message says what is missing."""
+
+
 def _check_version(fmi):
     if fmi not in SCRIPTS_BY_VERSION:
-        raise ValueError(f"FMI version {fmi!r} is not built here (use 2 or 3)")
+        raise BuildError(f"FMI version {fmi!r} is not built here (use 2 or 3)")
 
 
 def project_files(name=None, fmi=2):
@@ -68,6 +75,9 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2):
         builder, state = Fmi2Builder, {"canGetAndSetFMUstate": True,
                                        "canSerializeFMUstate": True}
     else:
+        if Fmi3Builder is None:
+            raise BuildError("FMI 3.0 FMUs need pythonfmu3: pip install "
+                             "'adaptive-idapbc[fmi3]' (or pip install pythonfmu3)")
         builder, state = Fmi3Builder, {"canGetAndSetFMUState": True,
                                        "canSerializeFMUState": True,
                                        "canHandleVariableCommunicationStepSize": True}
@@ -92,7 +102,7 @@ def _check_binary(path, fmi):
     with zipfile.ZipFile(path) as z:
         wanted = f"binaries/{folder}/{path.stem}{sharedLibraryExtension}"
         if wanted not in z.namelist():
-            raise RuntimeError(f"{path} was built without {wanted}; is "
+            raise BuildError(f"{path} was built without {wanted}; is "
                                f"{'pythonfmu' if fmi == 2 else 'pythonfmu3'} installed with "
                                "its binaries?")
 

@@ -8,7 +8,7 @@ import sys
 
 from . import metrics as metrics_mod
 from . import scenarios
-from .build import DEFAULT_DIR, DEFAULT_DIRS, build_fmus
+from .build import DEFAULT_DIR, DEFAULT_DIRS, BuildError, build_fmus
 from .master import GAUSS_SEIDEL, JACOBI, MasterError
 from .sweep import SweepError
 
@@ -160,7 +160,7 @@ def main(argv=None):
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UsageError, scenarios.ScenarioError, MasterError, SweepError) as err:
+    except (UsageError, scenarios.ScenarioError, MasterError, SweepError, BuildError) as err:
         print(f"idapbc: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

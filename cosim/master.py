@@ -27,7 +27,10 @@ import tempfile
 
 import numpy as np
 import pythonfmu.builder  # noqa: F401  the installed packages win over copies inside FMUs
-import pythonfmu3.builder  # noqa: F401
+try:
+    import pythonfmu3.builder  # noqa: F401
+except ImportError:            # optional: FMI 3.0 FMUs then use the copy they carry
+    pass
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,

@@ -90,3 +90,14 @@ def test_cli_builds_and_runs_fmi3(tmp_path, fmus3, capsys):
     summary = json.loads((out / "sim1" / "metrics.json").read_text())
     assert summary["fmi"] == "3.0" and summary["status"] == "ok"
     assert "FMI 3.0" in capsys.readouterr().out
+
+
+def test_without_pythonfmu3_the_cli_says_what_to_install(tmp_path, monkeypatch, capsys):
+    """pythonfmu3 is the optional extra [fmi3]; without it the build fails in one line."""
+    import cosim.build
+
+    monkeypatch.setattr(cosim.build, "Fmi3Builder", None)
+    assert cli.main(["build", "--fmi", "3", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pythonfmu3" in err and "[fmi3]" in err
+    assert not list(tmp_path.iterdir())
