@@ -168,7 +168,10 @@ class SlaveLogic:
 
     # -- experiment and FMU state -------------------------------------------------------------
     def start_experiment(self, start_time):
-        """The host announced the start time [s] (fmi2SetupExperiment, fmi3EnterInitializationMode)."""
+        """The host announced the start time [s].
+
+        From fmi2SetupExperiment (FMI 2.0) or fmi3EnterInitializationMode (FMI 3.0).
+        """
 
     def _get_fmu_state(self):
         """Variables and internal state (pythonfmu saves registered variables only)."""

@@ -1,7 +1,7 @@
 """NoopPlant: the IWIPPlant interface with no model, a benchmark floor for the FMI calls.
 
-Built on the same FMI 2.0 slave base as IWIPPlant (fmu_fmi2.Fmi2Slave), so the floor carries the same
-variable plumbing and only the model work is missing.
+Built on the same FMI 2.0 slave base as IWIPPlant (fmu_fmi2.Fmi2Slave), so the floor
+carries the same variable plumbing and only the model work is missing.
 """
 from fmu_fmi2 import Fmi2Slave
 

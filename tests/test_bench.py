@@ -11,7 +11,8 @@ def test_benchmark_runs_and_cosimulation_equals_direct_loop(fmus, fmus3, tmp_pat
     res = bench.run_benchmark(fmu_dir, stop=0.5, repeat=1, log=lambda *a: None,
                               fmu3_dir=fmus3["IWIPPlant"].parent)
     assert res["steps"] == 500
-    for key in ("a_floor", "b_direct", "c_cosim", "c3_cosim_fmi3", "d_scipy"):
+    for key in ("a_floor", "b_direct", "c_cosim", "c3_cosim_fmi3",
+                "d_scipy"):
         row = res["rows"][key]
         assert row["seconds"] > 0
         np.testing.assert_allclose(row["us_per_step"], row["seconds"] / 500 * 1e6)

@@ -68,7 +68,8 @@ def test_random_parameters_and_inputs_never_give_non_finite_ok_outputs(controlle
     _run(controller, params, inputs)
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=30, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(params=PARAMS, inputs=INPUTS)
 def test_the_same_holds_for_the_fmi3_controller(controller3, params, inputs):
     _run(controller3, params, inputs)
