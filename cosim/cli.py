@@ -93,7 +93,8 @@ def _cmd_export_ssp(args):
     from .ssp import export_ssp
 
     scenario = scenarios.load(args.scenario)
-    path = export_ssp(scenario, args.out, ensure_fmus(args.fmu_dir), run=args.run)
+    fmus = ensure_fmus(args.fmu_dir or DEFAULT_DIRS[args.fmi], args.fmi)
+    path = export_ssp(scenario, args.out, fmus, run=args.run)
     print(f"wrote {path} (SystemStructure.ssd, resources/IWIPPlant.fmu, "
           f"resources/AdaptiveIDAPBC.fmu, resources/{scenario.name}.ssv; parameter set "
           f"'{scenario.name}')")
@@ -151,7 +152,9 @@ def parser():
     ex.add_argument("--out", required=True, help="the .ssp file to write")
     ex.add_argument("--run", choices=("standard", "adaptive"), default="adaptive",
                     help="controller configuration in the parameter set (adaptive)")
-    ex.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
+    ex.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                    help="pack the FMI 2.0 (default) or FMI 3.0 FMUs")
+    ex.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu, dist/fmu3 for --fmi 3)")
     ex.set_defaults(func=_cmd_export_ssp)
     return p
 

@@ -8,6 +8,7 @@ import importlib.util
 
 import numpy as np
 
+from .master import value_type
 from .runner import COMPONENTS, CONNECTIONS
 
 RECORD = {"plant": ("q1", "q2", "p1", "p2"), "controller": ("u", "theta_hat", "Hd", "yd")}
@@ -102,9 +103,6 @@ def _quiet_libcosim():
 ENGINES = {"libcosim": run_libcosim}
 
 
-_FMI2_TYPE = {"Float64": "Real", "Int32": "Integer"}
-
-
 def _typed_parameters(fmus, scenario, run):
     """``[(component, name, type, value)]`` with each value cast to its FMI type.
 
@@ -119,7 +117,7 @@ def _typed_parameters(fmus, scenario, run):
     for comp, values in params.items():
         md = _variables(read_model_description(str(fmus[COMPONENTS[comp]])))
         for name, value in values.items():
-            typ = _FMI2_TYPE.get(md[name].type, md[name].type)
+            typ = value_type(md[name])
             cast = {"Real": float, "Integer": int, "Boolean": bool}[typ]
             out.append((comp, name, typ, cast(value)))
     return out

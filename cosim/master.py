@@ -42,6 +42,16 @@ GAUSS_SEIDEL, JACOBI = "gauss-seidel", "jacobi"
 _OK_OR_WARNING = 1
 
 
+#: FMI 3.0 type names of the variables our FMUs use, in FMI 2.0 terms.
+_FMI2_TYPE_NAMES = {"Float64": "Real", "Int32": "Integer"}
+
+
+def value_type(variable):
+    """``"Real"``, ``"Integer"`` or ``"Boolean"`` for an fmpy model variable of FMI 2.0 or
+    3.0 (Float64 and Int32 are named as their FMI 2.0 counterparts)."""
+    return _FMI2_TYPE_NAMES.get(variable.type, variable.type)
+
+
 class MasterError(RuntimeError):
     """A co-simulation that cannot run or that an FMU stopped; the message says why."""
 
@@ -144,7 +154,7 @@ class _Component:
         self.fmi = 3 if self.md.fmiVersion.startswith("3") else 2
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.outputs = [v for v in self.md.modelVariables
-                        if v.causality == "output" and v.type in ("Real", "Float64")]
+                        if v.causality == "output" and value_type(v) == "Real"]
         self.out_index = {v.name: i for i, v in enumerate(self.outputs)}
         # direct feedthrough unless every output declares dependencies without inputs
         self.feedthrough = any(

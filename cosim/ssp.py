@@ -13,6 +13,7 @@ from xml.etree.ElementTree import Element, SubElement, register_namespace, tostr
 
 from fmpy import read_model_description
 
+from .master import value_type
 from .runner import COMPONENTS, CONNECTIONS
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -20,7 +21,6 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
 for _prefix, _uri in NS.items():
     register_namespace(_prefix, _uri)
-_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"}
 
 
 def _q(prefix, tag):
@@ -64,10 +64,10 @@ def build_ssd(scenario, fmus, run="adaptive", step=None):
             if v.causality in ("input", "output") or v.name in values[comp]:
                 kind = v.causality if v.causality in ("input", "output") else "parameter"
                 con = SubElement(connectors, _q("ssd", "Connector"), name=v.name, kind=kind)
-                t = SubElement(con, _q("ssc", _TYPE[v.type]))
-                if v.type == "Real" and v.unit:
+                t = SubElement(con, _q("ssc", value_type(v)))
+                if value_type(v) == "Real" and v.unit:
                     t.set("unit", v.unit)
-        params = [(n, variables[n].type, val) for n, val in values[comp].items()]
+        params = [(n, value_type(variables[n]), val) for n, val in values[comp].items()]
         qualified += [(f"{comp}.{n}", t, val) for n, t, val in params]
         bindings = SubElement(c, _q("ssd", "ParameterBindings"))
         binding = SubElement(bindings, _q("ssd", "ParameterBinding"))

@@ -107,6 +107,23 @@ def test_ecos_command_line_runs_the_exported_ssp(ours, package, tmp_path):
         assert np.max(np.abs(ec[name] - jac[name][:n])) <= 5.1e-7, name
 
 
+@pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
+def test_ecos_command_line_runs_the_fmi3_package(fmus3, sim2, ours, tmp_path):
+    """The same package with the FMI 3.0 FMUs (``idapbc export-ssp --fmi 3``): its .ssd
+    validates, and the ecos binary gives the FMI 2.0 package's numbers to the CSV's digits."""
+    package3 = ssp.export_ssp(sim2, tmp_path / "sim2_fmi3.ssp", fmus3)
+    with zipfile.ZipFile(package3) as z:
+        assert ssp.validate_ssd(z.read("SystemStructure.ssd")) == []
+    run = tmp_path / "run"
+    run.mkdir()
+    ec = external.run_ecos_cli(package3, STOP, STEP, "sim2", run)
+    jac = ours["jacobi"]
+    n = len(ec)
+    assert n >= 1999
+    for name in STATES:
+        assert np.max(np.abs(ec[name] - jac[name][:n])) <= 5.1e-7, name
+
+
 def test_fmpy_simulate_ssp_reads_the_package(fmus, sim2, ours, package, tmp_path):
     """fmpy's SSP runner starts every connector at 0 and steps before the first exchange, so
     the plant gets u = 0 for its first two steps. A direct emulation of that schedule with
