@@ -64,7 +64,6 @@ class Fmi2Slave(SlaveLogic, _Base):
     _KINDS = _KINDS
     _ENUMS = (Fmi2Causality, Fmi2Variability, Fmi2Initial)
     _DefaultExperiment = DefaultExperiment
-    fmi_version = 2
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

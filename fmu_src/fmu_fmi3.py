@@ -23,7 +23,6 @@ class Fmi3Slave(SlaveLogic, _Base):
     _KINDS = _KINDS
     _ENUMS = (Fmi3Causality, Fmi3Variability, Fmi3Initial)
     _DefaultExperiment = DefaultExperiment
-    fmi_version = 3
     time = 0.0
 
     def __init__(self, **kwargs):
