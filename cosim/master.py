@@ -56,6 +56,10 @@ class MasterError(RuntimeError):
     """A co-simulation that cannot run or that an FMU stopped; the message says why."""
 
 
+class _TerminateRequested(MasterError):
+    """An FMI 3.0 FMU set terminateSimulation in fmi3DoStep: the run ends as "stopped"."""
+
+
 @dataclass
 class RunResult:
     """Recorded outputs: ``outputs[component]`` is a structured array with a ``time`` field."""
@@ -201,9 +205,9 @@ class _Component:
 
         def step(c, t, h, no_set_state_before):
             status = do_step(c, t, h, no_set_state_before, *flags)
-            if terminate.value:
-                raise MasterError(f"{name}: the FMU asked to terminate the simulation at "
-                                  f"t = {t + h:.6g} s{self.last_message()}")
+            if terminate.value and status <= _OK_OR_WARNING:
+                raise _TerminateRequested(f"{name}: the FMU asked to end the simulation at "
+                                          f"t = {t + h:.6g} s{self.last_message()}")
             return status
 
         self.get = lambda c, vr, n, address: get(c, vr, n, address, n)
@@ -320,8 +324,9 @@ class CoSimulation:
 
         ``progress(k, n)`` is called about a hundred times. ``stop_when = (component,
         output, limit)`` ends the run early (``status = "stopped"``) once ``|output| > limit``
-        or the output is not finite. An FMU error ends the run: the returned result keeps
-        what was computed and has ``status = "error"`` and the message.
+        or the output is not finite; so does an FMI 3.0 FMU that asks to terminate. An FMU
+        error ends the run: the returned result keeps what was computed and has
+        ``status = "error"`` and the message.
         """
         if self.order not in (GAUSS_SEIDEL, JACOBI):
             raise MasterError(f"unknown master order {self.order!r} "
@@ -475,6 +480,8 @@ class CoSimulation:
                         fail(i, "step", st, f" at t = {t:.6g} s")
                 if progress is not None and k % report == 0:
                     progress(k, n)
+        except _TerminateRequested as err:
+            status, message = "stopped", str(err)
         except MasterError as err:
             status, message = "error", str(err)
         if progress is not None:

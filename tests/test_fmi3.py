@@ -101,3 +101,40 @@ def test_without_pythonfmu3_the_cli_says_what_to_install(tmp_path, monkeypatch, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "pythonfmu3" in err and "[fmi3]" in err
     assert not list(tmp_path.iterdir())
+
+
+QUITTER = '''
+from pythonfmu3 import Fmi3StepResult
+
+from fmu_fmi3 import Fmi3Slave
+
+
+class Quitter(Fmi3Slave):
+    """Asks to terminate the simulation in its fifth fmi3DoStep."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.steps = 0
+        self.real_inputs((("u", "N.m", "unused input"),))
+        self.real_outputs((("y", "1", "number of steps taken"),))
+
+    def _outputs(self):
+        return (float(self.steps),)
+
+    def do_step(self, current_time, step_size):
+        self.steps += 1
+        self._out = None
+        return Fmi3StepResult(terminateSimulation=self.steps >= 5)
+'''
+
+
+def test_an_fmi3_request_to_terminate_ends_the_run_as_stopped(tmp_path):
+    from cosim.build import build_fmus
+
+    script = tmp_path / "quitter.py"
+    script.write_text(QUITTER)
+    path = build_fmus(tmp_path / "fmu", scripts={"Quitter": script}, fmi=3)["Quitter"]
+    res = CoSimulation({"q": path}, []).run(stop=1.0, step=1e-3)
+    assert res.status == "stopped", res.message
+    assert "asked to end the simulation at t = 0.005 s" in res.message
+    np.testing.assert_array_equal(res.outputs["q"]["y"], [0.0, 1.0, 2.0, 3.0, 4.0])
