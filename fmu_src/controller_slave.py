@@ -1,12 +1,12 @@
 """The AdaptiveIDAPBC slave, independent of the FMI version (scripts adaptive_idapbc*.py).
 
-Standard and adaptive IDA-PBC for the IWIP.
-A thin adapter over :mod:`controller`. ``u = u_ida - Phi theta_hat`` with direct
+Standard and adaptive IDA-PBC for the IWIP. A thin adapter over :mod:`controller`. ``u = u_ida - Phi theta_hat`` with direct
 feedthrough: outputs reflect the inputs set just before they are read, so a Gauss-Seidel
 master gets an exact zero-order-hold controller. ``theta_hat`` is integrated over each step.
 """
 import math
 
+from fmu_common import guarded_initialization, guarded_outputs, guarded_step
 from controller import AdaptiveIDAPBC as _Law, DesignError, Gains, IDAPBCDesign
 from plant_model import IWIPParameters, ParameterError, PHYSICAL_NAMES, from_physical
 
@@ -121,6 +121,7 @@ class AdaptiveIDAPBCLogic:
                     theta_hat_0=float(self.theta_hat_0), w=float(self.w),
                     adaptive=bool(self.adaptive))
 
+    @guarded_outputs
     def _outputs(self):
         out = self._out
         if out is None:
@@ -165,6 +166,7 @@ class AdaptiveIDAPBCLogic:
     def start_experiment(self, start_time):
         self.time = start_time
 
+    @guarded_initialization
     def exit_initialization_mode(self):
         try:
             self._law = self._build()
@@ -172,11 +174,17 @@ class AdaptiveIDAPBCLogic:
             return self.refuse(str(err))
         self._out = None
 
+    @guarded_step
     def do_step(self, current_time, step_size):
         x = self._state() if self.error is None else (math.nan,)
         if self.error is not None or not math.isfinite(x[0] + x[1] + x[2] + x[3]):
             return self._refuse_step(current_time)
-        self._law.advance(current_time, step_size, *x)
+        before = self._law.theta_hat
+        if not math.isfinite(self._law.advance(current_time, step_size, *x)):
+            self._law.theta_hat = before     # the output theta_hat stays the last finite one
+            self.log_error(f"AdaptiveIDAPBC: theta_hat would overflow at t = "
+                           f"{current_time:.6g} s for inputs {self._used()}; step refused")
+            return False
         self.time = current_time + step_size
         self._out = None
         return True

@@ -6,6 +6,7 @@ on their package's slave class and supply the version-specific parts: ``_KINDS``
 ``_ENUMS`` (the package's variable classes and enumerations), ``_ERROR`` (the error status),
 ``_DefaultExperiment`` and the FMI function names.
 """
+import functools
 import math
 
 #: SI base-unit exponents of every unit used by the FMUs (UnitDefinitions, FMI 2.0 and 3.0).
@@ -32,6 +33,52 @@ UNITS = {
 
 #: Model metadata the bindings copy into the model description.
 METADATA = ("author", "description", "version", "license", "copyright")
+
+
+# pythonfmu and pythonfmu3 turn a Python exception in a slave callback into a fatal status,
+# release the instance's Python objects and release them again when the instance is freed;
+# a later garbage collection then crashes the host. A finite float can still overflow
+# (x**2 of 1e200 raises OverflowError), so the slaves' callbacks are wrapped: whatever they
+# raise is logged with status error and turned into the refusal the FMUs use anyway.
+def _failure(err):
+    return f"{type(err).__name__}: {err}"
+
+
+def guarded_step(step):
+    """Wrap ``do_step``: an exception is logged and the step refused (discard)."""
+    @functools.wraps(step)
+    def do_step(self, current_time, step_size):
+        try:
+            return step(self, current_time, step_size)
+        except Exception as err:
+            self.log_error(f"{self.modelName}: the step at t = {current_time:.6g} s failed "
+                           f"({_failure(err)}); step refused")
+            return False
+    return do_step
+
+
+def guarded_initialization(initialize):
+    """Wrap ``exit_initialization_mode``: an exception refuses the configuration."""
+    @functools.wraps(initialize)
+    def exit_initialization_mode(self):
+        try:
+            return initialize(self)
+        except Exception as err:
+            return self.refuse(f"initialization failed ({_failure(err)})")
+    return exit_initialization_mode
+
+
+def guarded_outputs(outputs):
+    """Wrap ``_outputs``: an exception gives fail-safe zeros (logged, not cached)."""
+    @functools.wraps(outputs)
+    def _outputs(self):
+        try:
+            return outputs(self)
+        except Exception as err:
+            self.log_error(f"{self.modelName}: outputs failed ({_failure(err)}) for inputs "
+                           f"{self.inputs}; fail-safe zeros until they can be computed")
+            return (0.0,) * len(self._output_index)
+    return _outputs
 
 
 class SlaveLogic:
@@ -182,12 +229,15 @@ class SlaveLogic:
 
     def _set_fmu_state(self, state):
         by_name = {v.name: v for v in self.vars.values()}
-        for name, value in state.items():
-            if name.startswith("_"):
-                setattr(self, name[1:], value)
-            else:
-                by_name[name].setter(value)
-        self.restored()
+        try:
+            for name, value in state.items():
+                if name.startswith("_"):
+                    setattr(self, name[1:], value)
+                else:
+                    by_name[name].setter(value)
+            self.restored()
+        except Exception as err:                # a state from elsewhere: refuse, never raise
+            self.refuse(f"restoring the FMU state failed ({_failure(err)})")
 
     def restored(self):
         """Rebuild what is derived from parameters after a state was restored."""

@@ -3,10 +3,11 @@
 A thin adapter over :mod:`plant_model`: parameters of thesis Table 4.2 and chapter 4
 uncertainties, RK4 over each communication step with the input ``u`` held.
 """
+from dataclasses import fields as _fields
 import math
 
+from fmu_common import guarded_initialization, guarded_outputs, guarded_step
 from plant_model import Integrator, IWIPParameters, ParameterError, energy, velocities
-from dataclasses import fields as _fields
 
 _DESCRIPTIONS = {
     "m": ("kg", "pendulum mass"),
@@ -74,6 +75,7 @@ class IWIPPlantLogic:
         self.real_inputs((("u", "N.m", "wheel motor torque"),))
         self.real_outputs(_OUTPUTS)
 
+    @guarded_outputs
     def _outputs(self):
         """All outputs at once, cached until the state changes."""
         out = self._out
@@ -111,6 +113,7 @@ class IWIPPlantLogic:
             return self.x
         return (self.q1_0, self.q2_0, self.p1_0, self.p2_0)
 
+    @guarded_initialization
     def exit_initialization_mode(self):
         try:
             self._params = self._parameters().validate()
@@ -121,6 +124,9 @@ class IWIPPlantLogic:
         for name, value in zip(("q1_0", "q2_0", "p1_0", "p2_0"), x0):
             if not math.isfinite(value):
                 return self.refuse(f"initial value {name} = {value!r} must be finite")
+        if not sum(abs(v) for v in x0) < MAX_STATE:
+            return self.refuse(f"initial state {x0} is outside the sane range "
+                               f"sum |x_i| < {MAX_STATE:g}")
         self._integrator = Integrator(self._params)
         self.x = x0
         self._out = None
@@ -128,6 +134,7 @@ class IWIPPlantLogic:
     def start_experiment(self, start_time):
         self.time = start_time
 
+    @guarded_step
     def do_step(self, current_time, step_size):
         u = self.inputs[0]
         if self.error is not None or not math.isfinite(u):
@@ -135,7 +142,11 @@ class IWIPPlantLogic:
                 self.log_error(f"IWIPPlant: input u = {u!r} at t = {current_time:.6g} s is "
                                "not finite; step refused")
             return False
-        x = self._integrator.step(current_time, self.x, u, step_size)
+        try:
+            x = self._integrator.step(current_time, self.x, u, step_size)
+        except ValueError as err:                   # too many substeps: stiff parameters
+            self.log_error(f"IWIPPlant: step at t = {current_time:.6g} s refused: {err}")
+            return False
         if not abs(x[0]) + abs(x[1]) + abs(x[2]) + abs(x[3]) < MAX_STATE:    # NaN fails too
             self.log_error(f"IWIPPlant: state {x} at t = {current_time + step_size:.6g} s "
                            f"left the sane range sum |x_i| < {MAX_STATE:g}; step refused")

@@ -10,6 +10,9 @@ Callbacks follow python-control: ``f(t, x, u, params)``. Pure Python (math only)
 """
 import math
 
+#: Most RK4 substeps in one :meth:`Integrator.step` (about 0.2 s of CPython).
+MAX_SUBSTEPS = 100_000
+
 
 def velocities(x, params):
     """Generalised velocities ``qdot = (M^-1 + dM) p`` [rad/s]."""
@@ -90,6 +93,10 @@ class Integrator:
         a, c, d, gb, r1, r2, A, w = k.a, k.c, k.d, k.gb, k.r1, k.r2, k.A, k.w
         sin = math.sin
         n = max(1, math.ceil(h / self.max_substep - 1e-9))
+        if n > MAX_SUBSTEPS:        # stiff parameters (a tiny inertia): refuse, never hang
+            raise ValueError(f"a step of {h:g} s needs {n:.3g} RK4 substeps of at most "
+                             f"{self.max_substep:.3g} s (stiff parameters); the limit is "
+                             f"{MAX_SUBSTEPS} per step")
         dt = h / n
         half, sixth = 0.5 * dt, dt / 6.0
         q1, q2, p1, p2 = x

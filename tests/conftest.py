@@ -20,26 +20,3 @@ def fmus3(tmp_path_factory):
 def any_fmus(request):
     """The FMI 2.0 pair, then the FMI 3.0 pair: for tests that must hold for both."""
     return request.getfixturevalue("fmus" if request.param == 2 else "fmus3")
-
-
-# pythonfmu FMUs live inside this interpreter. After a long session with many of them (and
-# the engines' native libraries in child processes), the interpreter's final garbage
-# collection at exit crashed now and then (SIGSEGV after every test had passed, about one
-# run in four; faulthandler: "Garbage-collecting" in pytest's __main__). The results are
-# reported by then, so the session ends without that last collection, keeping pytest's own
-# exit status.
-_EXIT = {}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT["status"] = int(exitstatus)
-
-
-def pytest_unconfigure(config):
-    import os
-    import sys
-
-    if "status" in _EXIT:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_EXIT["status"])

@@ -71,9 +71,15 @@ def test_fmi3_refusals_reach_the_master_with_the_culprit(fmus3):
                        CONNECTIONS, {"plant": s.plant_parameters(), "controller": bad})
     with pytest.raises(MasterError, match="controller.*Kv"):
         sim.run(stop=1.0, step=1e-3)
-    # a state that leaves the sane range mid-run: the step is refused and the run ends
+    # an initial state outside the sane range is refused at initialisation ...
     sim = CoSimulation({"plant": fmus3["IWIPPlant"], "controller": fmus3["AdaptiveIDAPBC"]},
                        CONNECTIONS, {"plant": dict(s.plant_parameters(), p2_0=1e9),
+                                     "controller": s.controller_parameters("standard")})
+    with pytest.raises(MasterError, match="plant.*initial state.*sane range"):
+        sim.run(stop=1.0, step=1e-3)
+    # ... and a state that leaves it mid-run (q2 grows by p2/I_2 h): the run ends there
+    sim = CoSimulation({"plant": fmus3["IWIPPlant"], "controller": fmus3["AdaptiveIDAPBC"]},
+                       CONNECTIONS, {"plant": dict(s.plant_parameters(), p2_0=9e7),
                                      "controller": s.controller_parameters("standard")})
     res = sim.run(stop=1.0, step=1e-3)
     assert res.status == "error" and "fmi3DoStep" in res.message

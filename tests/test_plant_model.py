@@ -1,11 +1,13 @@
 """plant_model: dynamics against scipy's solve_ivp, energy, parameter checks."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 from plant_model import Integrator, IWIPParameters, ParameterError, energy, rhs, velocities
+from plant_model.dynamics import MAX_SUBSTEPS
 
 CASES = {
     "nominal": IWIPParameters(),
@@ -120,3 +122,11 @@ def test_substeps_follow_the_fastest_rate():
 def test_invalid_parameters_are_refused_by_name(change, word):
     with pytest.raises(ParameterError, match=word):
         IWIPParameters(**change).validate()
+
+
+def test_a_step_needing_too_many_substeps_is_refused():
+    """A huge stiffness makes the substep tiny; more than MAX_SUBSTEPS raise at once."""
+    integ = Integrator(replace(IWIPParameters(), B=1e300))
+    with pytest.raises(ValueError, match="RK4 substeps"):
+        integ.step(0.0, (0.1, 0.0, 0.0, 0.0), 0.0, 1e-3)
+    assert integ.max_substep * MAX_SUBSTEPS < 1e-3
