@@ -1,8 +1,9 @@
 """The AdaptiveIDAPBC slave, independent of the FMI version (scripts adaptive_idapbc*.py).
 
-Standard and adaptive IDA-PBC for the IWIP. A thin adapter over :mod:`controller`. ``u = u_ida - Phi theta_hat`` with direct
-feedthrough: outputs reflect the inputs set just before they are read, so a Gauss-Seidel
-master gets an exact zero-order-hold controller. ``theta_hat`` is integrated over each step.
+Standard and adaptive IDA-PBC for the IWIP, a thin adapter over :mod:`controller`.
+``u = u_ida - Phi theta_hat`` with direct feedthrough: outputs reflect the inputs set just
+before they are read, so a Gauss-Seidel master gets an exact zero-order-hold controller.
+``theta_hat`` is integrated over each step.
 """
 import math
 
@@ -29,9 +30,11 @@ _INPUTS = (("q1", "rad", "measured pendulum angle q1 (input_coordinates = 0)"),
            ("p1", "kg.m2/s", "measured momentum p1 (input_coordinates = 0)"),
            ("p2", "kg.m2/s", "measured momentum p2 (input_coordinates = 0)"),
            ("theta1", "rad", "measured pendulum angle from upright (input_coordinates = 1)"),
-           ("theta2", "rad", "measured wheel angle relative to the pendulum (input_coordinates = 1)"),
+           ("theta2", "rad",
+            "measured wheel angle relative to the pendulum (input_coordinates = 1)"),
            ("dtheta1", "rad/s", "measured pendulum rate (input_coordinates = 1)"),
-           ("dtheta2", "rad/s", "measured wheel rate relative to the pendulum (input_coordinates = 1)"))
+           ("dtheta2", "rad/s",
+            "measured wheel rate relative to the pendulum (input_coordinates = 1)"))
 _OUTPUTS = (("u", "N.m", "control torque u = u_ida + u_adapt"),
             ("u_ida", "N.m", "standard IDA-PBC torque (thesis 4.15)"),
             ("u_adapt", "N.m", "adaptive term -Phi theta_hat (thesis 3.2, 3.23)"),

@@ -85,10 +85,8 @@ class SlaveLogic:
     """Version-neutral slave behaviour; mixed in before the FMI binding's slave class.
 
     A refused configuration is logged with status error (naming the parameter and the rule)
-    and every later step is refused (discard). pythonfmu turns a Python exception into a
-    fatal status, drops the queued log messages and, after many such exceptions, corrupted
-    the interpreter in our property-based tests, so no slave callback raises: they log and
-    refuse instead.
+    and every later step is refused (discard). No callback raises: the slaves wrap theirs in
+    :func:`guarded_step`, :func:`guarded_initialization` and :func:`guarded_outputs`.
 
     Inputs live in the list ``self.inputs`` and outputs come from one tuple computed by
     ``self._outputs()`` and cached in ``self._out`` until an input or the state changes;

@@ -92,11 +92,10 @@ class Integrator:
         k = self._k
         a, c, d, gb, r1, r2, A, w = k.a, k.c, k.d, k.gb, k.r1, k.r2, k.A, k.w
         sin = math.sin
+        if not h <= MAX_SUBSTEPS * self.max_substep:    # stiff parameters: refuse, never hang
+            raise ValueError(f"a step of {h:g} s needs more than {MAX_SUBSTEPS} RK4 substeps "
+                             f"of at most {self.max_substep:.3g} s (stiff parameters)")
         n = max(1, math.ceil(h / self.max_substep - 1e-9))
-        if n > MAX_SUBSTEPS:        # stiff parameters (a tiny inertia): refuse, never hang
-            raise ValueError(f"a step of {h:g} s needs {n:.3g} RK4 substeps of at most "
-                             f"{self.max_substep:.3g} s (stiff parameters); the limit is "
-                             f"{MAX_SUBSTEPS} per step")
         dt = h / n
         half, sixth = 0.5 * dt, dt / 6.0
         q1, q2, p1, p2 = x
