@@ -42,14 +42,18 @@ def _check_version(fmi):
         raise BuildError(f"FMI version {fmi!r} is not built here (use 2 or 3)")
 
 
+def _model_packages():
+    """The package directories the plant and controller slaves carry."""
+    return [Path(plant_model.__file__).resolve().parent,
+            Path(controller.__file__).resolve().parent]
+
+
 def project_files(name=None, fmi=2):
     """Files bundled into an FMU: the shared slave logic, the FMI binding, the models."""
     _check_version(fmi)
     files = [SRC / "fmu_common.py", SRC / _BINDING[fmi]]
     if name in _SLAVE_LOGIC:
-        files.append(SRC / _SLAVE_LOGIC[name])
-        files += [Path(plant_model.__file__).resolve().parent,
-                  Path(controller.__file__).resolve().parent]
+        files += [SRC / _SLAVE_LOGIC[name]] + _model_packages()
     return files
 
 
@@ -111,7 +115,7 @@ def ensure_fmus(out_dir=DEFAULT_DIR, fmi=2):
     """Build the FMUs that are missing or older than their sources; returns ``{name: path}``."""
     paths = fmu_paths(out_dir, fmi)
     sources = list(SRC.glob("*.py"))
-    for d in project_files("IWIPPlant", fmi)[3:]:
+    for d in _model_packages():
         sources += list(d.glob("*.py"))
     newest = max(p.stat().st_mtime for p in sources)
     stale = [n for n, p in paths.items() if not p.exists() or p.stat().st_mtime < newest]

@@ -26,8 +26,12 @@ def available(engine):
     return True
 
 
-def _variables(md):
-    return {v.name: v for v in md.modelVariables}
+def _model_variables(fmus):
+    """``{component: {name: fmpy model variable}}`` of the closed loop's FMUs."""
+    from fmpy import read_model_description
+
+    return {comp: {v.name: v for v in read_model_description(str(fmus[fmu])).modelVariables}
+            for comp, fmu in COMPONENTS.items()}
 
 
 def _table(times, columns):
@@ -40,18 +44,16 @@ def _table(times, columns):
 
 def run_libcosim(fmus, scenario, run, stop, step):
     """Co-simulate with libcosim; returns a structured array sampled at every step."""
-    from fmpy import read_model_description
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     _quiet_libcosim()
     execution = CosimExecution.from_step_size(int(round(step * 1e9)))
-    index, mds = {}, {}
-    for comp, fmu in COMPONENTS.items():
-        mds[comp] = _variables(read_model_description(str(fmus[fmu])))
-        index[comp] = execution.add_local_slave(
-            CosimLocalSlave(fmu_path=str(fmus[fmu]), instance_name=comp))
-    for comp, name, typ, value in _typed_parameters(fmus, scenario, run):
+    mds = _model_variables(fmus)
+    index = {comp: execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[fmu]),
+                                                             instance_name=comp))
+             for comp, fmu in COMPONENTS.items()}
+    for comp, name, typ, value in _typed_parameters(mds, scenario, run):
         setter = {"Real": execution.real_initial_value,
                   "Integer": execution.integer_initial_value,
                   "Boolean": execution.boolean_initial_value}[typ]
@@ -83,15 +85,12 @@ def _libcosim_steps(execution, index, mds, stop, step):
 
 def run_libcosim_ssp(ssp_path, fmus, stop, step):
     """Load an exported .ssp into libcosim (its own SSP reader) and co-simulate it."""
-    from fmpy import read_model_description
     from libcosimpy.CosimExecution import CosimExecution
 
     _quiet_libcosim()
     execution = CosimExecution.from_ssp_file(str(ssp_path), step_size=int(round(step * 1e9)))
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
-    mds = {comp: _variables(read_model_description(str(fmus[fmu])))
-           for comp, fmu in COMPONENTS.items()}
-    return _libcosim_steps(execution, index, mds, stop, step)
+    return _libcosim_steps(execution, index, _model_variables(fmus), stop, step)
 
 
 def _quiet_libcosim():
@@ -103,21 +102,18 @@ def _quiet_libcosim():
 ENGINES = {"libcosim": run_libcosim}
 
 
-def _typed_parameters(fmus, scenario, run):
+def _typed_parameters(mds, scenario, run):
     """``[(component, name, type, value)]`` with each value cast to its FMI type.
 
-    The type is given in FMI 2.0 terms (Real, Integer, Boolean), also for FMI 3.0 FMUs
-    (Float64, Int32, Boolean).
+    ``mds`` is :func:`_model_variables` of the FMUs. The type is given in FMI 2.0 terms
+    (Real, Integer, Boolean), also for FMI 3.0 FMUs (Float64, Int32, Boolean).
     """
-    from fmpy import read_model_description
-
     params = {"plant": scenario.plant_parameters(),
               "controller": scenario.controller_parameters(run)}
     out = []
     for comp, values in params.items():
-        md = _variables(read_model_description(str(fmus[COMPONENTS[comp]])))
         for name, value in values.items():
-            typ = value_type(md[name])
+            typ = value_type(mds[comp][name])
             cast = {"Real": float, "Integer": int, "Boolean": bool}[typ]
             out.append((comp, name, typ, cast(value)))
     return out
@@ -130,12 +126,12 @@ def run_ecos(fmus, scenario, run, stop, step):
     from ecospy.EcosSimulationStructure import EcosSimulationStructure
 
     structure = EcosSimulationStructure()
-    structure.add_model("plant", str(fmus["IWIPPlant"]))
-    structure.add_model("controller", str(fmus["AdaptiveIDAPBC"]))
+    for comp, fmu in COMPONENTS.items():
+        structure.add_model(comp, str(fmus[fmu]))
     for src, dst in CONNECTIONS:
         structure.make_real_connection(src.replace(".", "::"), dst.replace(".", "::"))
     params = EcosParameterSet()
-    for comp, name, typ, value in _typed_parameters(fmus, scenario, run):
+    for comp, name, typ, value in _typed_parameters(_model_variables(fmus), scenario, run):
         {"Real": params.add_real, "Integer": params.add_int,
          "Boolean": params.add_bool}[typ](f"{comp}::{name}", value)
     structure.add_parameter_set("scenario", params)

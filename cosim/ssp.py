@@ -35,11 +35,14 @@ def _value(typ, value):
     return repr(float(value))
 
 
-def _parameter_set(parent, name, parameters, prefix=""):
-    ps = SubElement(parent, _q("ssv", "ParameterSet"), version="1.0", name=name)
+def _parameter_set(name, parameters, parent=None):
+    """An ``ssv:ParameterSet`` of ``[(name, type, value)]``, under ``parent`` if given."""
+    attrs = {"version": "1.0", "name": name}
+    tag = _q("ssv", "ParameterSet")
+    ps = Element(tag, attrs) if parent is None else SubElement(parent, tag, attrs)
     params = SubElement(ps, _q("ssv", "Parameters"))
     for pname, typ, value in parameters:
-        p = SubElement(params, _q("ssv", "Parameter"), name=prefix + pname)
+        p = SubElement(params, _q("ssv", "Parameter"), name=pname)
         SubElement(p, _q("ssv", typ), value=_value(typ, value))
     return ps
 
@@ -72,7 +75,7 @@ def build_ssd(scenario, fmus, run="adaptive", step=None):
         bindings = SubElement(c, _q("ssd", "ParameterBindings"))
         binding = SubElement(bindings, _q("ssd", "ParameterBinding"))
         inline = SubElement(binding, _q("ssd", "ParameterValues"))
-        _parameter_set(inline, scenario.name, params)
+        _parameter_set(scenario.name, params, parent=inline)
     connections = SubElement(system, _q("ssd", "Connections"))
     for src, dst in CONNECTIONS:
         (sc, sv), (dc, dv) = src.split("."), dst.split(".")
@@ -81,11 +84,7 @@ def build_ssd(scenario, fmus, run="adaptive", step=None):
     # SSD 1.0 element order: System, Enumerations, Units, DefaultExperiment
     SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0",
                stopTime=repr(float(scenario.stop)))
-    ssv_root = Element(_q("ssv", "ParameterSet"), version="1.0", name=scenario.name)
-    ssv_params = SubElement(ssv_root, _q("ssv", "Parameters"))
-    for pname, typ, value in qualified:
-        p = SubElement(ssv_params, _q("ssv", "Parameter"), name=pname)
-        SubElement(p, _q("ssv", typ), value=_value(typ, value))
+    ssv_root = _parameter_set(scenario.name, qualified)
     head = b'<?xml version="1.0" encoding="UTF-8"?>\n'
     return head + tostring(root), head + tostring(ssv_root)
 

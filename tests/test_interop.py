@@ -74,21 +74,13 @@ def test_libcosim_equals_our_jacobi_master(fmus, sim2, ours, package, source):
 
 
 @pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
-def test_ecospy_equals_our_jacobi_master(fmus, sim2, ours):
-    """States and theta_hat to rounding. ecos reads u after it has passed the new state to
-    the controller, so its logged u is u(x_k), not the u(x_(k-1)) the plant received."""
-    ec = external.isolated(external.run_ecos, fmus, sim2, "adaptive", STOP, STEP)
-    jac = ours["jacobi"]
-    for name in STATES:
-        assert np.max(np.abs(ec[name] - jac[name])) < 1e-12 * _scale(jac[name]), name
-
-
-@pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
-def test_ecospy_runs_the_fmi3_fmus_like_the_fmi2_ones(fmus3, sim2, ours):
-    """ecos also imports FMI 3.0: with the FMI 3.0 pair it equals our Jacobi master run on
-    the FMI 2.0 pair, to rounding (measured: 0.0). libcosim is not tried: it has no FMI 3.0
+def test_ecospy_equals_our_jacobi_master(any_fmus, sim2, ours):
+    """States and theta_hat to rounding, with the FMI 2.0 pair and with the FMI 3.0 pair
+    (ecos imports both; measured: 0.0), against our Jacobi master on the FMI 2.0 pair. ecos
+    reads u after it has passed the new state to the controller, so its logged u is u(x_k),
+    not the u(x_(k-1)) the plant received. libcosim is not tried on FMI 3.0: it has no FMI 3.0
     support (libcosim issue #741), and libcosimpy 0.0.6 crashes in add_local_slave on one."""
-    ec = external.isolated(external.run_ecos, fmus3, sim2, "adaptive", STOP, STEP)
+    ec = external.isolated(external.run_ecos, any_fmus, sim2, "adaptive", STOP, STEP)
     jac = ours["jacobi"]
     for name in STATES:
         assert np.max(np.abs(ec[name] - jac[name])) < 1e-12 * _scale(jac[name]), name
