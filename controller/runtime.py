@@ -33,9 +33,36 @@ def class_prefix(name):
 
 
 def model_names(system):
-    """``(plant model name, controller model name)`` of a system's FMUs."""
+    """``(plant model name, controller model name)`` of a system's FMUs: those of its
+    ``[fmus]`` table, else ``<Name>Plant`` and ``<Name>IDAPBC``."""
     prefix = class_prefix(system.name)
-    return f"{prefix}Plant", f"{prefix}IDAPBC"
+    names = system.fmu_names
+    return names.get("plant", f"{prefix}Plant"), names.get("controller", f"{prefix}IDAPBC")
+
+
+def origin(system):
+    """The description's path as the generated files name it: relative to the project when
+    inside it (so that generated files are the same in every clone)."""
+    from pathlib import Path
+
+    path = Path(system.path)
+    try:
+        return path.resolve().relative_to(Path(__file__).resolve().parents[1]).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def _rules(quantities):
+    """``((name, rule), ...)`` of the quantities with a rule."""
+    return tuple((q.name, q.rule) for q in quantities if q.rule)
+
+
+def _measured(s):
+    """``(T, T^-1)`` of the measured coordinates ``theta = T q`` (None without them)."""
+    if not s.measured:
+        return None, None
+    T = sp.Matrix([[sp.diff(m.q, x) for x in s.q] for m in s.measured])
+    return T, T.inv()
 
 
 def expand(expr, system):
@@ -90,6 +117,9 @@ def plant_module(d):
     p_vec = sp.Matrix(s.p)
     H = expand((p_vec.T * Minv * p_vec)[0] / 2 + s.V + s.dV, s)
     qdot = [expand(e, s) for e in d.qdot]
+    T, _ = _measured(s)
+    angles = list(T * sp.Matrix(s.q)) if T is not None else []
+    rates = [expand(e, s) for e in T * sp.Matrix(qdot)] if T is not None else []
     conditions = ([expand(c, s) for c in _minors(s.M)] + [expand(c, s) for c in _minors(Minv)])
     R_minors = _principal_minors(s.R)
     R = [expand(c, s) for c, _ in R_minors]
@@ -97,31 +127,38 @@ def plant_module(d):
     methods = [codegen.rk4_step_method(s.t, x, u, rhs, rate=rate, state_arg="x",
                                        step_size=STEP),
                codegen.method("rhs", [s.t] + x + u, rhs, doc="(qdot..., pdot...)"),
-               codegen.method("outputs", x, qdot + [H], doc="(qdot..., H)"),
+               codegen.method("outputs", x, angles + qdot + [H] + rates,
+                              doc="(measured angles..., qdot..., H, measured rates...)"),
                codegen.method("conditions", (), conditions + R,
                               doc="leading minors of M and M^-1 + dM (> 0), principal "
                               "minors of R (>= 0)")]
     src = codegen.python_class(name + "Model", params, methods,
                                doc=f"{s.title or s.name}: plant (generated).",
-                               origin=f"the system description {s.path}")
+                               origin=f"the system description {origin(s)}")
     info = [(q.name, q.value, _unit(q.unit, f"[parameters] {q.name}"), q.description)
             for q in s.parameters.values()]
-    info += [(sym.name, 0.0, None, f"inverse-inertia perturbation {sym.name}: "
+    info += [(sym.name, 0.0, "1/(kg.m2)", f"inverse-inertia perturbation {sym.name}: "
               "qdot = (M^-1 + dM) p") for sym in dM]
     labels = ([f"M leading minor {k}" for k in range(1, s.n + 1)]
               + [f"M^-1 + dM leading minor {k}" for k in range(1, s.n + 1)])
     state = [(q.name, "rad", s.coordinate_text.get(q.name, f"coordinate {q.name}"))
              for q in s.q] + [(p.name, "kg.m2/s", f"momentum {p.name} (p = M qdot)")
                               for p in s.p]
-    outputs = state + [(f"d{q.name}", "rad/s", f"velocity of {q.name}") for q in s.q] + [
-        ("H", "J", "true total energy of the plant")]
+    outputs = (state + [(m.name, "rad", m.description or f"measured {m.name}")
+                        for m in s.measured]
+               + [(f"d{q.name}", "rad/s", f"velocity of {q.name}") for q in s.q]
+               + [("H", "J", "true total energy of the plant")]
+               + [(f"d{m.name}", "rad/s", f"rate of {m.name}") for m in s.measured])
     tail = [
         "", "",
         f"MODEL = {name}Model",
+        f"NAME = {name!r}   # the FMU's model name",
         f"TITLE = {s.title!r}",
         f"PARAMETERS = {_table(info)}",
         f"STATE = {_table(state)}",
-        f"INITIAL = {tuple(s.equilibrium) + (0.0,) * s.n!r}",
+        f"INITIAL = {tuple(s.initial)!r}",
+        f"EQUILIBRIUM = {tuple(s.equilibrium)!r}",
+        f"RULES = {_rules(s.parameters.values())!r}",
         f"INPUTS = {_table([(n, 'N.m', f'input {n}') for n in s.inputs])}",
         f"OUTPUTS = {_table(outputs)}",
         f"CONDITIONS = {tuple(labels)!r}   # > 0",
@@ -167,6 +204,16 @@ def controller_module(d):
     methods = [codegen.method("law", [s.t] + x, law, doc="(u_ida..., Hd, yd...)")]
     regressors = []
     exprs = list(law) + conditions
+    _, Tinv = _measured(s)
+    if Tinv is not None:
+        angles = [sp.Symbol(m.name, real=True) for m in s.measured]
+        rates = [sp.Symbol(f"d{m.name}", real=True) for m in s.measured]
+        q_of = Tinv * sp.Matrix(angles)
+        p_of = [expand(e, s) for e in s.M * Tinv * sp.Matrix(rates)]
+        methods.append(codegen.method("from_measured", angles + rates, list(q_of) + p_of,
+                                      doc="(q..., p...) from the measured angles and rates, "
+                                      "p = M qdot with the nominal M"))
+        exprs += p_of
     for code, r in sorted(d.regressors.items()):
         phi = expand(r.Phi[0], s)
         integral = _step_integral(phi, s.t, h) if r.time_only else h * phi
@@ -174,12 +221,17 @@ def controller_module(d):
                     codegen.method(f"phi_int_{code}", [s.t, h] + x, integral,
                                    doc=f"integral of Phi of case {code} over [t, t + h]")]
         exprs += [phi, integral]
+        if r.direction is not None:
+            v = [expand(e, s) for e in r.direction]
+            methods.append(codegen.method(f"direction_{code}", (), v,
+                                          doc=f"v of case {code}: dM = theta v v^T"))
+            exprs += v
         regressors.append((code, r.kind, r.theta))
     methods.append(codegen.method("conditions", (), conditions, doc="must all be > 0"))
     params = _controller_parameters(d, exprs)
     src = codegen.python_class(name + "Model", params, methods,
                                doc=f"{s.title or s.name}: IDA-PBC law (generated).",
-                               origin=f"the system description {s.path}")
+                               origin=f"the system description {origin(s)}")
     info = [(q.name, q.value, _unit(q.unit, f"[parameters] {q.name}"),
              "nominal " + (q.description or q.name)) for q in s.parameters.values()
             if q.symbol in params]
@@ -187,13 +239,22 @@ def controller_module(d):
               q.description or f"gain {q.name}") for q in s.gains.values()]
     inputs = ([(q.name, "rad", f"measured {q.name}") for q in s.q]
               + [(p.name, "kg.m2/s", f"measured {p.name}") for p in s.p])
+    if s.measured:
+        inputs = [(name, unit, f"{text} (input_coordinates = 0)") for name, unit, text in inputs]
+        inputs += [(m.name, "rad", f"measured {m.description or m.name} (input_coordinates = 1)")
+                   for m in s.measured]
+        inputs += [(f"d{m.name}", "rad/s", f"measured rate of {m.name} (input_coordinates = 1)")
+                   for m in s.measured]
     tail = [
         "", "",
         f"MODEL = {name}Model",
+        f"NAME = {name!r}   # the FMU's model name",
         f"TITLE = {s.title!r}",
         f"PARAMETERS = {_table(info)}",
         f"INPUTS = {_table(inputs)}",
         f"REGRESSORS = {_table(regressors)}   # (phi code, kind, theta)",
+        f"MEASURED = {len(s.measured)}   # measured coordinates (input_coordinates = 1)",
+        f"RULES = {_rules(q for q in s.parameters.values() if q.symbol in params)!r}",
         f"CONDITIONS = {tuple(labels)!r}   # > 0",
         ""]
     return src.rstrip("\n") + "\n" + "\n".join(tail)

@@ -38,11 +38,15 @@ _RESERVED = {"t", "z", "x", "step_size", "self", "math", "tau", "lambda_k",
 _PARSER_GLOBALS = ({"Integer": sp.Integer, "Float": sp.Float, "Rational": sp.Rational,
                     "Symbol": sp.Symbol, **FUNCTIONS} if sp else {})
 _TOP = {"name", "title", "source", "coordinates", "parameters", "derived", "model", "design",
-        "uncertainty"}
+        "uncertainty", "fmus", "measured"}
 _KEYS = {"model": {"M", "V", "G", "R", "inputs", "disturbance", "dV", "rate"},
          "design": {"Md", "Phi", "Kv", "gains", "derived"},
          "uncertainty": {"kind", "theta", "regressor", "description"},
-         "quantity": {"value", "unit", "description"}}
+         "quantity": {"value", "unit", "description", "rule"},
+         "fmus": {"plant", "controller"},
+         "measured": {"q", "description"}}
+#: Rules a parameter's value may carry (``rule = "> 0"``), checked by the FMUs.
+RULES = ("> 0", ">= 0")
 
 
 class DescriptionError(ValueError):
@@ -57,6 +61,17 @@ class Quantity:
     symbol: sp.Symbol
     value: float
     unit: str = "1"
+    description: str = ""
+    rule: str = ""                  # "", "> 0" or ">= 0"
+
+
+@dataclass(frozen=True)
+class Measured:
+    """A sensor coordinate ``name = T q`` (constant T): the plant outputs it and its rate
+    ``d<name>``, the controller may take them instead of (q, p) (``input_coordinates = 1``)."""
+
+    name: str
+    q: sp.Expr                      # linear in q, constant coefficients
     description: str = ""
 
 
@@ -102,6 +117,9 @@ class SystemDescription:
     Kv: sp.Matrix
     uncertainty: tuple = ()
     t: object = field(default_factory=lambda: sp.Symbol("t", real=True))
+    initial: tuple = ()              # start values of (q..., p...) of the plant FMU
+    fmu_names: dict = field(default_factory=dict)   # {"plant": ..., "controller": ...}
+    measured: tuple = ()             # Measured, empty or one per coordinate
 
     @property
     def n(self):
@@ -187,8 +205,13 @@ class _Reader:
             value = spec["value"]
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 self.fail(f"[{where}] {name}: value {value!r} must be a number")
+            rule = spec.get("rule", "")
+            if rule not in ("",) + RULES:
+                self.fail(f"[{where}] {name}: rule {rule!r} must be one of "
+                          f"{', '.join(repr(x) for x in RULES)}")
             out[name] = Quantity(name, self.symbol(name, f"[{where}]"), float(value),
-                                 str(spec.get("unit", "1")), str(spec.get("description", "")))
+                                 str(spec.get("unit", "1")), str(spec.get("description", "")),
+                                 rule)
         return out
 
     def derived(self, table, where):
@@ -233,7 +256,7 @@ def from_dict(data, path="<system>"):
     pn = pn or [f"p{i + 1}" for i in range(len(qn))]
     if len(pn) != len(qn):
         r.fail("[coordinates] p must have as many names as q")
-    r.keys(coords, {"q", "p", "equilibrium", *qn}, "[coordinates]")
+    r.keys(coords, {"q", "p", "equilibrium", "initial", *qn}, "[coordinates]")
     q = tuple(r.symbol(x, "[coordinates] q") for x in qn)
     p = tuple(r.symbol(x, "[coordinates] p") for x in pn)
     for x in list(qn) + list(pn):                  # the FMUs' own names for the coordinates
@@ -244,6 +267,18 @@ def from_dict(data, path="<system>"):
     if not (isinstance(eq, list) and len(eq) == n
             and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in eq)):
         r.fail(f"[coordinates] equilibrium must be {n} numbers")
+    initial = coords.get("initial", list(eq) + [0.0] * n)
+    if not (isinstance(initial, list) and len(initial) == 2 * n
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in initial)):
+        r.fail(f"[coordinates] initial must be {2 * n} numbers (q..., p...)")
+    fmus = r.table(data, "fmus", required=False)
+    r.keys(fmus, _KEYS["fmus"], "[fmus]")
+    for key, value in fmus.items():
+        if not (isinstance(value, str) and value.isidentifier()):
+            r.fail(f"[fmus] {key} = {value!r} must be an identifier (the FMU's model name)")
+    if len(set(fmus.values())) < len(fmus):
+        r.fail("[fmus] plant and controller need different names")
+    measured = _measured(r, r.table(data, "measured", required=False), q)
     params = r.quantities(r.table(data, "parameters"), "parameters")
     derived = r.derived(r.table(data, "derived", required=False), "derived")
     model = r.table(data, "model")
@@ -314,4 +349,32 @@ def from_dict(data, path="<system>"):
         equilibrium=tuple(float(x) for x in eq), parameters=params, derived=derived, M=M,
         V=V, G=G, R=R, inputs=inputs, disturbance=disturbance, dV=dV, rate=rate, gains=gains,
         design_derived=design_derived, Md=Md, Phi=Phi, z=zs, Kv=Kv, uncertainty=tuple(cases),
-        t=t)
+        t=t, initial=tuple(float(x) for x in initial), fmu_names=dict(fmus), measured=measured)
+
+
+def _measured(r, table, q):
+    """The ``[measured]`` coordinates: none, or one per coordinate, ``T q`` with a constant
+    invertible ``T``."""
+    if not table:
+        return ()
+    if len(table) != len(q):
+        r.fail(f"[measured] needs one coordinate per q ({len(q)}), not {len(table)}")
+    out = []
+    for name, spec in table.items():
+        where = f"[measured] {name}"
+        if not isinstance(spec, dict) or "q" not in spec:
+            r.fail(f"{where} needs {{ q = \"expression of {', '.join(x.name for x in q)}\" }}")
+        r.keys(spec, _KEYS["measured"], where)
+        r.symbol(name, "[measured]")
+        r.names.setdefault(f"d{name}", None)
+        expr = r.expr(spec["q"], f"{where} q")
+        if not set(expr.free_symbols) <= set(q):
+            r.fail(f"{where}: {spec['q']!r} may name only the coordinates q")
+        out.append(Measured(name, expr, str(spec.get("description", ""))))
+    T = sp.Matrix([[sp.diff(m.q, x) for x in q] for m in out])
+    if T.free_symbols or any(sp.simplify(m.q - (T[i, :] * sp.Matrix(q))[0]) != 0
+                             for i, m in enumerate(out)):
+        r.fail("[measured] coordinates must be linear in q with constant coefficients")
+    if T.det() == 0:
+        r.fail(f"[measured] coordinates do not determine q (T = {T.tolist()} is singular)")
+    return tuple(out)

@@ -6,9 +6,8 @@ a. FMI floor: NoopPlant + NoopController (pythonfmu slaves with the same variabl
    pattern: 2 fmi2GetReal, 2 fmi2SetReal, 2 fmi2DoStep per step.
 b. direct loop: the FMUs' own plant integrator and control law in a Python loop (no FMI).
 c. our fmpy co-simulation of sim2 (adaptive), 60 s at h = 1 ms; c3. the same with the
-   FMI 3.0 FMUs (pythonfmu3), whose results equal c's; cg. the same with the FMUs generated
-   from the IWIP's system description (cosim/systems/iwip.toml), whose results equal c's to
-   rounding.
+   FMI 3.0 FMUs (pythonfmu3), whose results equal c's. Both run the code generated from the
+   IWIP's system description (cosim/systems/iwip.toml).
 d. the monolithic scipy reference (continuous closed loop, DOP853).
 e. libcosim (libcosimpy) and ecos (ecospy), where installed.
 """
@@ -76,16 +75,6 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
     floor = CoSimulation(noop, list(s.loop.connections), {})
     cosim = closed_loop(s, "adaptive", fmus)
     cosim3 = closed_loop(s, "adaptive", fmus3)
-    from dataclasses import replace
-    import importlib.util
-
-    cosim_gen = None
-    if importlib.util.find_spec("sympy") is not None:     # the designer: extra [design]
-        generated = replace(s, system="generated:iwip")   # the IWIP from its description
-        fmus_gen = ensure_fmus(fmu_dir, loop=generated.loop)
-        cosim_gen = closed_loop(generated, "adaptive", fmus_gen)
-    else:
-        log('  cg. skipped: the generated FMUs need sympy (pip install -e ".[design]")')
     rows = {}
     runs = (("a_floor", "a. FMI floor (no-op FMUs)", lambda: floor.run(stop, step)),
             ("b_direct", "b. direct Python loop (no FMI)",
@@ -93,8 +82,6 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
             ("c_cosim", "c. fmpy co-simulation (ours)", lambda: cosim.run(stop, step).merged()),
             ("c3_cosim_fmi3", "c3. the same, FMI 3.0 FMUs",
              lambda: cosim3.run(stop, step).merged()),
-            *([("cg_cosim_generated", "cg. the same, FMUs generated from iwip.toml",
-                lambda: cosim_gen.run(stop, step).merged())] if cosim_gen else []),
             ("d_scipy", "d. monolithic scipy reference",
              lambda: reference.continuous(s, "adaptive", stop, step, fmus)))
     best = {key: math.inf for key, _, _ in runs}
@@ -127,7 +114,6 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
         rows["e_" + name] = row
     c, b = rows["c_cosim"].pop("_out"), rows["b_direct"].pop("_out")
     c3 = rows["c3_cosim_fmi3"].pop("_out")
-    cg = rows["cg_cosim_generated"].pop("_out") if cosim_gen else None
     for key in ("a_floor", "d_scipy"):
         rows[key].pop("_out")
     diff = {f: float(np.max(np.abs(c[f] - b[f])) / max(1.0, float(np.max(np.abs(b[f])))))
@@ -140,12 +126,6 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
         "ratio_c3_over_c": rows["c3_cosim_fmi3"]["seconds"] / rows["c_cosim"]["seconds"],
         "fmi3_vs_fmi2_max_abs_difference": max(float(np.max(np.abs(c3[f] - c[f])))
                                                for f in c.dtype.names),
-        "ratio_cg_over_c": (rows["cg_cosim_generated"]["seconds"] / rows["c_cosim"]["seconds"]
-                            if cosim_gen else None),
-        "generated_vs_hand_max_relative_difference": max(
-            float(np.max(np.abs(cg[f] - c[f])) / max(1.0, float(np.max(np.abs(c[f])))))
-            for f in ("q1", "q2", "p1", "p2", "u", "theta_hat", "Hd", "yd")) if cosim_gen
-        else None,
         "cosim_vs_direct_max_relative_difference": max(diff.values()),
         "cosim_vs_direct_by_signal": diff,
     }
@@ -153,9 +133,6 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
         f"max |c - b| / max(1, |b|) = {result['cosim_vs_direct_max_relative_difference']:.1e}")
     log(f"  c3/c = {result['ratio_c3_over_c']:.2f}   max |c3 - c| = "
         f"{result['fmi3_vs_fmi2_max_abs_difference']:.1e}")
-    if cosim_gen:
-        log(f"  cg/c = {result['ratio_cg_over_c']:.2f}   max |cg - c| / max(1, |c|) = "
-            f"{result['generated_vs_hand_max_relative_difference']:.1e}")
     return result
 
 

@@ -1,4 +1,5 @@
-"""Command line: ``idapbc build | list | run | report | bench | sweep | export-ssp``.
+"""Command line: ``idapbc build | design | generate | list | run | report | bench | sweep |
+export-ssp``.
 
 Errors the user can fix (unknown scenario, bad TOML, bad step, missing FMU) print one line
 and exit with code 2; a run that an FMU stopped exits with code 1 after writing what it has.
@@ -36,6 +37,23 @@ def _cmd_design(args):
         print(f"wrote {args.out}")
     else:
         print(text)
+    return 0
+
+
+def _cmd_generate(args):
+    if importlib.util.find_spec("sympy") is None:
+        raise UsageError('the generator needs sympy: pip install -e ".[design]"')
+    from controller import codegen, symbolic, system
+
+    from . import designs, generated
+
+    try:
+        _, files = generated.generate(designs.load(args.system), args.out)
+    except (system.DescriptionError, symbolic.DesignFailure, codegen.CodegenError) as err:
+        raise UsageError(str(err)) from None
+    scripts = [p for models in files["scripts"].values() for p in models.values()]
+    for path in [files["plant"], files["controller"], *scripts]:
+        print(f"wrote {path}")
     return 0
 
 
@@ -178,8 +196,8 @@ def parser():
     b = sub.add_parser("build", help="build a closed loop's FMUs (the IWIP's by default)")
     b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version: 2 (pythonfmu, default) or 3 (pythonfmu3)")
-    b.add_argument("--system", help="a system description (cosim/systems/NAME.toml, "
-                   "generated:iwip, or a path): its generated plant and controller FMUs")
+    b.add_argument("--system", help="a system description (cosim/systems/NAME.toml or a "
+                   "path): its generated plant and controller FMUs")
     b.add_argument("--out", help="output directory (dist/fmu, dist/fmu3 for --fmi 3)")
     b.set_defaults(func=_cmd_build)
     de = sub.add_parser("design", help="derive the IDA-PBC design of a system description")
@@ -187,6 +205,12 @@ def parser():
     de.add_argument("--latex", action="store_true", help="formulas in LaTeX (default: text)")
     de.add_argument("--out", help="write the markdown report to this file")
     de.set_defaults(func=_cmd_design)
+    ge = sub.add_parser("generate", help="write a system's generated runtime modules and FMU "
+                        "scripts (idapbc build --system does this itself)")
+    ge.add_argument("system", help="system name (cosim/systems/NAME.toml) or path to a .toml")
+    ge.add_argument("--out", help="directory that gets NAME/ (dist/generated; the IWIP's "
+                    "committed copy: fmu_src)")
+    ge.set_defaults(func=_cmd_generate)
     ls = sub.add_parser("list", help="list the scenarios of every system")
     ls.set_defaults(func=_cmd_list)
     r = sub.add_parser("run", help="run a scenario with the standard and adaptive controller")

@@ -5,26 +5,23 @@ design (:mod:`controller.symbolic`), writes the generated runtime modules
 (:mod:`controller.runtime`) and a three-line FMU script per model and FMI version into
 ``dist/generated/NAME/`` (rewritten only when the description or the generator changed),
 and returns the :class:`~cosim.loop.ClosedLoop` of the two FMUs, which every command then
-consumes like the IWIP's hand-written one. The loop's name is the system's; the IWIP's
-description, whose hand-written loop keeps the name ``iwip``, is ``generated:iwip``.
+consumes. The IWIP's generated runtime is committed in ``fmu_src/iwip/`` (written by
+``idapbc generate iwip --out fmu_src``), and :mod:`cosim.iwip` builds its loop from those
+files with :func:`loop_from_files`, so that running the IWIP needs no sympy.
 """
 import functools
 import hashlib
 from pathlib import Path
 
-import numpy as np
 
 import controller
 import fmu_src
-import plant_model
 
 from . import designs
 from .loop import ClosedLoop
 
 GEN_DIR = Path("dist") / "generated"
-PREFIX = "generated:"
 _SRC = Path(fmu_src.__file__).resolve().parent
-_PACKAGES = [Path(pkg.__file__).resolve().parent for pkg in (plant_model, controller)]
 #: Files whose change regenerates every system's sources.
 _GENERATOR = [Path(controller.__file__).resolve().parent / f for f in
               ("system.py", "symbolic.py", "runtime.py", "codegen.py")]
@@ -52,11 +49,21 @@ def _write(path, text):
     return path
 
 
+def layout(target, name, plant_name, ctrl_name):
+    """The files of a system's generated runtime in ``target``: ``{"plant": module,
+    "controller": module, "scripts": {fmi: {model name: FMU script}}}``."""
+    target = Path(target)
+    return {"plant": target / f"generated_{name}_plant.py",
+            "controller": target / f"generated_{name}_controller.py",
+            "scripts": {fmi: {model: target / f"{model.lower()}_fmi{fmi}.py"
+                              for model in (plant_name, ctrl_name)} for fmi in _BINDINGS}}
+
+
 def generate(description, out_dir=None):
     """Write the runtime modules and FMU scripts of ``description`` (a
-    :class:`controller.system.SystemDescription`); returns ``(design, files)`` with
-    ``files = {"plant": module path, "controller": module path, "scripts": {fmi: {model:
-    path}}}``. Nothing is rewritten when the description and the generator are unchanged."""
+    :class:`controller.system.SystemDescription`) into ``out_dir/NAME`` (default
+    ``dist/generated``); returns ``(design, files)``, ``files`` as :func:`layout`.
+    Nothing is rewritten when the description and the generator are unchanged."""
     from controller import runtime, symbolic
 
     s = description
@@ -71,24 +78,21 @@ def generate(description, out_dir=None):
                           + b"".join(p.read_bytes() for p in _GENERATOR)).hexdigest()
     stamp = target / "SOURCE"
     plant_name, ctrl_name = runtime.model_names(s)
-    modules = {"plant": target / f"generated_{s.name}_plant.py",
-               "controller": target / f"generated_{s.name}_controller.py"}
+    files = layout(target, s.name, plant_name, ctrl_name)
     d = symbolic.design(s)
     if not (stamp.exists() and stamp.read_text().split()[0] == digest
-            and all(p.exists() for p in modules.values())):
-        _write(modules["plant"], runtime.plant_module(d))
-        _write(modules["controller"], runtime.controller_module(d))
-        _write(stamp, f"{digest} {s.path}\n")
-    scripts = {}
-    for fmi in _BINDINGS:
-        scripts[fmi] = {
-            plant_name: _write(target / f"{plant_name.lower()}_fmi{fmi}.py", _script(
-                plant_name, modules["plant"].stem, "GeneratedPlantLogic", fmi,
-                f"{s.title or s.name}, plant")),
-            ctrl_name: _write(target / f"{ctrl_name.lower()}_fmi{fmi}.py", _script(
-                ctrl_name, modules["controller"].stem, "GeneratedControllerLogic", fmi,
-                f"{s.title or s.name}, adaptive IDA-PBC"))}
-    return d, {**modules, "scripts": scripts}
+            and all(files[k].exists() for k in ("plant", "controller"))):
+        _write(files["plant"], runtime.plant_module(d))
+        _write(files["controller"], runtime.controller_module(d))
+        _write(stamp, f"{digest} {runtime.origin(s)}\n")
+    title = s.title or s.name
+    for fmi, models in files["scripts"].items():
+        _write(models[plant_name], _script(plant_name, files["plant"].stem,
+                                           "GeneratedPlantLogic", fmi, f"{title}, plant"))
+        _write(models[ctrl_name], _script(ctrl_name, files["controller"].stem,
+                                          "GeneratedControllerLogic", fmi,
+                                          f"{title}, adaptive IDA-PBC"))
+    return d, files
 
 
 def _module(path):
@@ -111,8 +115,7 @@ def shape(name_or_path):
 
     from .loop import Shape
 
-    prefixed = str(name_or_path).startswith(PREFIX)
-    path = designs.path_of(name_or_path[len(PREFIX):] if prefixed else name_or_path)
+    path = designs.path_of(name_or_path)
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
@@ -124,23 +127,30 @@ def shape(name_or_path):
 
 
 def loop_for(name_or_path):
-    """The :class:`ClosedLoop` of a described system (name, ``generated:NAME`` or path),
-    derived once per description file version and generation directory."""
-    prefixed = str(name_or_path).startswith(PREFIX)
-    path = designs.path_of(name_or_path[len(PREFIX):] if prefixed else name_or_path)
-    return _loop_for(str(path), path.stat().st_mtime_ns, str(GEN_DIR.resolve()), prefixed)
+    """The :class:`ClosedLoop` of a described system (shipped name or path), derived once
+    per description file version and generation directory."""
+    path = designs.path_of(name_or_path)
+    return _loop_for(str(path), path.stat().st_mtime_ns, str(GEN_DIR.resolve()))
 
 
 @functools.lru_cache(maxsize=None)
-def _loop_for(path, stamp, gen_dir, prefixed):
-    from controller.adaptive import GeneratedAdaptive
+def _loop_for(path, stamp, gen_dir):
     from controller import runtime
 
     s = designs.load(path)
-    d, files = generate(s, gen_dir)
-    plant_name, ctrl_name = runtime.model_names(s)
+    _, files = generate(s, gen_dir)
+    return loop_from_files(files, name=s.name,
+                           system=f"{runtime.class_prefix(s.name)}ClosedLoop")
+
+
+def loop_from_files(files, name, system, **overrides):
+    """The :class:`ClosedLoop` of a generated runtime (``files`` as :func:`layout`), built
+    from the generated modules alone (no sympy); ``overrides`` replace fields of the
+    loop (for example ``stop_when``)."""
+    from fmu_src.adaptive_law import GeneratedAdaptive
+
     P, C = _module(files["plant"]), _module(files["controller"])
-    n = s.n
+    plant_name, ctrl_name = P.NAME, C.NAME
     codes = tuple(code for code, *_ in C.REGRESSORS)
 
     def law(values):
@@ -156,49 +166,48 @@ def _loop_for(path, stamp, gen_dir, prefixed):
     def initial_state(values):
         return tuple(values["plant"][f"{name}_0"] for name, *_ in P.STATE)
 
-    uncertainty = {}
-    for r in d.regressors.values():
-        if r.kind == "inertia":
-            uncertainty[r.theta] = functools.partial(_structured_dM, d, r)
-    estimate = ("controller.phi", {r.phi: (f"uncertainty.{r.theta}" if r.kind == "inertia"
-                                           else f"plant.{r.theta}")
-                                   for r in d.regressors.values()})
+    uncertainty = {theta: functools.partial(_structured_dM, C, code, len(P.STATE) // 2)
+                   for code, kind, theta in C.REGRESSORS if kind == "inertia"}
+    estimate = ("controller.phi", {code: (f"uncertainty.{theta}" if kind == "inertia"
+                                          else f"plant.{theta}")
+                                   for code, kind, theta in C.REGRESSORS})
     state = tuple(name for name, *_ in P.STATE)
-    name = PREFIX + s.name if prefixed else s.name
-    project = [_SRC / "generated_slave.py", *_PACKAGES]
-    return ClosedLoop(
-        name=name, system=f"{runtime.class_prefix(s.name)}ClosedLoop",
+    project = [_SRC / "generated_slave.py", _SRC / "adaptive_law.py"]
+    units = {name: unit for name, _, unit, _ in P.PARAMETERS}
+    fields = dict(
+        name=name, system=system,
         components=dict(zip(COMPONENTS, (plant_name, ctrl_name))),
         scripts=files["scripts"],
         slave_files={plant_name: [*project, files["plant"]],
                      ctrl_name: [*project, files["controller"]]},
         connections=tuple((f"plant.{v}", f"controller.{v}") for v in state)
-        + tuple((f"controller.u", f"plant.{u}") for u in s.inputs[:1]),
+        + tuple(("controller.u", f"plant.{u}") for u, *_ in P.INPUTS[:1]),
         record={"plant": state, "controller": ("u", "theta_hat", "Hd", "yd")},
         stop_when=None,
         runs=dict(zip(RUNS, ({"controller": {"adaptive": False}},
                              {"controller": {"adaptive": True}}))),
         unused={"standard": {"controller.K", "controller.theta_hat_0"}},
-        uncertainty=uncertainty, estimate=estimate if d.regressors else None,
+        uncertainty=uncertainty, estimate=estimate if C.REGRESSORS else None,
         law=law, plant=plant, initial_state=initial_state,
         rhs=lambda t, x, u, model: model.rhs(t, *x, u), integrator=lambda model: model,
-        target={q.name: value for q, value in zip(s.q, s.equilibrium) if value},
-        estimate_labels={r.phi: _label(s, r) for r in d.regressors.values()})
+        target={q: value for q, value in zip(state, P.EQUILIBRIUM) if value},
+        estimate_labels={code: _label(theta, units.get(theta))
+                         for code, _, theta in C.REGRESSORS})
+    fields.update(overrides)
+    return ClosedLoop(**fields)
 
 
-def _label(s, regressor):
+def _label(theta, unit):
     """``theta_hat of NAME [unit]`` for a figure's axis."""
-    qty = s.parameters.get(regressor.theta)
-    unit = f" [{qty.unit.replace('.', ' ')}]" if qty is not None and qty.unit else ""
-    return rf"$\hat\theta$ of {regressor.theta}{unit}"
+    unit = f" [{unit.replace('.', ' ')}]" if unit else ""
+    return rf"$\hat\theta$ of {theta}{unit}"
 
 
-def _structured_dM(d, regressor, value, values):
-    """``dM = value v v^T`` with ``v`` at the controller's values (the relaxed condition)."""
-    s = d.system
-    names = {**{k: values["controller"][k] for k in s.parameters if k in values["controller"]},
-             **{k: values["controller"][k] for k in s.gains if k in values["controller"]}}
-    v = d.numeric(regressor.direction, d.values(names)).ravel()
-    dM = value * np.outer(v, v)
-    return {"plant": {f"dM{i + 1}{j + 1}": float(dM[i, j])
-                      for i in range(s.n) for j in range(i, s.n)}}
+def _structured_dM(C, code, n, value, values):
+    """``dM = value v v^T`` with ``v`` (the relaxed condition's direction, the generated
+    ``direction_<code>``) at the controller's parameter values."""
+    c = values["controller"]
+    model = C.MODEL(**{name: c[name] for name, *_ in C.PARAMETERS})
+    v = getattr(model, f"direction_{code}")()
+    return {"plant": {f"dM{i + 1}{j + 1}": float(value * v[i] * v[j])
+                      for i in range(n) for j in range(i, n)}}

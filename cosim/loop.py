@@ -32,7 +32,7 @@ class LoopError(ValueError):
 
 def get(name=DEFAULT):
     """The :class:`ClosedLoop` called ``name``: a registered definition, else the loop
-    generated from a system description (a shipped system's name, ``generated:NAME``, or the
+    generated from a system description (a shipped system's name or the
     path of a description file; :mod:`cosim.generated`)."""
     if name in REGISTRY:
         module, _, attr = REGISTRY[name].partition(":")
@@ -81,8 +81,7 @@ def shape(name=DEFAULT):
 
 
 def _described(name, designs, generated):
-    return (name.startswith(generated.PREFIX) or name in designs.available()
-            or name.endswith(".toml"))
+    return name in designs.available() or name.endswith(".toml")
 
 
 def _unknown(name, designs):
@@ -197,6 +196,9 @@ class ClosedLoop:
         from which the metrics measure them.
     estimate_labels : dict
         ``{regressor code: axis label}`` of the estimate in figures (what theta is, its unit).
+    rim : callable or None
+        ``rim(values)``: the plant state at the rim of the closed-loop energy's well (the
+        lowest saddle of Hd the trajectory must not pass), for the energy budget.
     """
 
     name: str
@@ -219,6 +221,7 @@ class ClosedLoop:
     floor: dict = field(default_factory=dict)
     target: dict = field(default_factory=dict)
     estimate_labels: dict = field(default_factory=dict)
+    rim: object = None
 
     # -- FMUs ------------------------------------------------------------------------------
     def component_fmus(self, fmus):

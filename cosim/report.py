@@ -63,26 +63,45 @@ class ClaimError(scenarios.ScenarioError):
 
 
 # -- analysis quantities ---------------------------------------------------------------------
+def _equilibrium(loop, x0):
+    """The target state ``(q*, p = 0)`` in the order of the plant state ``x0``."""
+    names = [f"{v}" for v in loop.record["plant"]][:len(x0)]
+    return tuple(float(loop.target.get(name, 0.0)) for name in names)
+
+
 def energy_budget(scenario):
     """Lyapunov budget of the adaptive loop (docs/design.md section 5) [J].
 
-    ``W(0) - W_min = Hd(x0) - Hd(0) + (theta_hat(0) - theta)^2 / (2K)``; the certificate
-    ``W' = -Kv yd^2`` keeps the pendulum inside the well of Hd only while this budget is below
-    the well depth ``Vd(pi, beta = 0) - Vd(0) = -2a``.
+    ``W(0) - W_min = Hd(x0) - Hd(x*) + (theta_hat(0) - theta)^2 / (2K)``; the certificate
+    ``W' = -Kv yd^2`` keeps the state inside the well of Hd only while this budget is below
+    the well depth ``Hd(rim) - Hd(x*)`` (for the IWIP ``Vd(pi, z = 0) - Vd(0) = -2a``).
+    Computed with the controller's own (generated) Hd.
     """
-    law, _, x0 = scenario.loop.model(scenario, "adaptive")
-    d = law.design
-    theta = scenario.loop.true_theta(scenario) or 0.0
-    state = d.Hd(*x0) - d.Hd_min()
+    loop = scenario.loop
+    values = loop.values(scenario, "adaptive")
+    law, _, x0 = loop.model(scenario, "adaptive")
+    Hd = lambda x: law.model.law(0.0, *x)[1]            # noqa: E731
+    Hd_min = Hd(_equilibrium(loop, x0))
+    theta = loop.true_theta(scenario) or 0.0
+    state = Hd(x0) - Hd_min
     param = (law.theta_hat - theta) ** 2 / (2 * law.K)
-    return {"state": state, "parameter": param, "total": state + param, "well": -2 * d.a}
+    well = Hd(loop.rim(values)) - Hd_min if loop.rim is not None else float("nan")
+    return {"state": state, "parameter": param, "total": state + param, "well": well}
 
 
 def stalled_estimate(scenario):
-    """``theta_hat* = -Kp / (N1 N3)``: the estimate at which the inertia regressor cancels the
-    shaped stiffness in q2, so that every (q1 = 0, q2, p = 0) is an equilibrium."""
-    d = scenario.loop.model(scenario, "adaptive")[0].design
-    return -d.Kp / (d.N1 * d.N3)
+    """``theta_hat*``: the estimate at which the adaptive torque ``u_ida - Phi theta_hat``
+    vanishes at every ``(q1*, q2, p = 0)``, so that every wheel angle is an equilibrium (for
+    the IWIP's inertia regressor ``-Kp / (N1 N3)``). Both terms are linear in q2 there, so
+    the quotient of their slopes (unit differences) is exact to rounding."""
+    law, _, x0 = scenario.loop.model(scenario, "adaptive")
+    x = list(_equilibrium(scenario.loop, x0))
+    slope = []
+    for f in (lambda y: law.model.law(0.0, *y)[0], lambda y: law._phi(0.0, *y)):
+        moved = list(x)
+        moved[1] += 1.0
+        slope.append(f(moved) - f(x))
+    return slope[0] / slope[1]
 
 
 @dataclass(frozen=True)
@@ -99,7 +118,7 @@ ANALYSIS = {
     "budget": Quantity(energy_budget, ("state", "parameter", "total", "well"),
                        "energy budget W(0) - W_min of the adaptive loop and the well depth [J]"),
     "stalled": Quantity(stalled_estimate, (),
-                        "theta_hat* = -Kp/(N1 N3), where the inertia regressor stalls q2"),
+                        "theta_hat* (-Kp/(N1 N3) for the IWIP), where the inertia regressor stalls q2"),
 }
 
 _METRICS = None

@@ -15,18 +15,24 @@ import math
 
 from fmu_common import (AdaptiveLawState, guarded_initialization, guarded_outputs,
                         guarded_step, MAX_STATE)
-from controller.adaptive import GeneratedAdaptive
+from adaptive_law import GeneratedAdaptive
+
+
+_RULES = {"> 0": lambda v: v > 0.0, ">= 0": lambda v: v >= 0.0}
 
 
 def _model(gen, slave):
-    """The generated model for the slave's parameter values (each must be finite); a
-    division by zero names the parameters at 0."""
+    """The generated model for the slave's parameter values (each must be finite and keep
+    its rule, ``gen.RULES``); a division by zero names the parameters at 0."""
     values = {}
     for name, *_ in gen.PARAMETERS:
         value = float(getattr(slave, name))
         if not math.isfinite(value):
             raise ValueError(f"parameter {name} = {value!r} must be finite")
         values[name] = value
+    for name, rule in gen.RULES:
+        if not _RULES[rule](values[name]):
+            raise ValueError(f"parameter {name} = {values[name]!r} must be {rule}")
     try:
         return gen.MODEL(**values)
     except ZeroDivisionError:
@@ -136,7 +142,7 @@ _CTRL_OUTPUTS = (("u", "N.m", "control torque u = u_ida + u_adapt"),
                  ("u_adapt", "N.m", "adaptive term -Phi theta_hat"),
                  ("theta_hat", "1", "parameter estimate theta_hat"),
                  ("Hd", "J", "closed-loop energy Hd(q, p)"),
-                 ("yd", None, "passive output yd = G^T Md^-1 p"))
+                 ("yd", "1/s", "passive output yd = G^T Md^-1 p"))
 
 
 class GeneratedControllerLogic(AdaptiveLawState):
@@ -162,10 +168,19 @@ class GeneratedControllerLogic(AdaptiveLawState):
             kind="integer")
         self.parameter("K", "1", "adaptation gain K > 0")
         self.parameter("theta_hat_0", "1", "initial estimate theta_hat(0)")
+        self._n = len(gen.INPUTS) // 2 if gen.MEASURED else len(gen.INPUTS)   # 2n: q, p
+        if gen.MEASURED:
+            self.input_coordinates = 0
+            self.parameter("input_coordinates", None, "inputs used: 0 " + ", ".join(
+                name for name, *_ in gen.INPUTS[:self._n]) + "; 1 " + ", ".join(
+                name for name, *_ in gen.INPUTS[self._n:]) + " (converted with the nominal "
+                "inertia)", kind="integer")
         self.time, self._law = 0.0, None
         self.real_inputs(gen.INPUTS)
         self.real_outputs(_CTRL_OUTPUTS)
         self.apply_start_values()
+
+    _measured = False
 
     def _build(self):
         gen = self.GENERATED
@@ -173,6 +188,14 @@ class GeneratedControllerLogic(AdaptiveLawState):
         failed = _conditions(model, gen.CONDITIONS, len(gen.CONDITIONS))
         if failed:
             raise ValueError(f"the design fails: {failed}")
+        if gen.MEASURED:
+            if int(self.input_coordinates) not in (0, 1):
+                names = [name for name, *_ in gen.INPUTS]
+                raise ValueError(
+                    f"input_coordinates = {self.input_coordinates!r} must be 0 ("
+                    + ", ".join(names[:self._n]) + ") or 1 (" + ", ".join(names[self._n:]) + ")")
+            self._measured = int(self.input_coordinates) == 1
+            self._from_measured = model.from_measured
         return GeneratedAdaptive(model, phi=int(self.phi), K=float(self.K),
                                  theta_hat_0=float(self.theta_hat_0),
                                  adaptive=bool(self.adaptive),
@@ -190,13 +213,26 @@ class GeneratedControllerLogic(AdaptiveLawState):
                     law = self._build()
                 except (ValueError, ZeroDivisionError):
                     return (0.0,) * len(_CTRL_OUTPUTS)
-            out = law.outputs(self.time, *self.inputs)
+            out = law.outputs(self.time, *self._state())
             if not math.isfinite(sum(out)):
                 self.log_error(f"{self.modelName}: outputs not finite for inputs "
-                               f"{self.inputs}; u = 0 until the inputs are finite again")
+                               f"{self._used()}; u = 0 until the inputs are finite again")
                 out = (0.0,) * len(_CTRL_OUTPUTS)
             self._out = out
         return out
+
+    def _state(self):
+        """``(q..., p...)`` from the inputs selected by input_coordinates."""
+        x = self.inputs
+        if self._measured:
+            return self._from_measured(*x[self._n:])
+        return x[:self._n]
+
+    def _used(self):
+        """``[(name, value)]`` of the inputs selected by input_coordinates."""
+        first = self._n if self._measured else 0
+        return list(zip(self.input_names[first:first + self._n],
+                        self.inputs[first:first + self._n]))
 
     @guarded_initialization
     def exit_initialization_mode(self):
@@ -208,14 +244,14 @@ class GeneratedControllerLogic(AdaptiveLawState):
 
     @guarded_step
     def do_step(self, current_time, step_size):
-        x = self.inputs
+        x = self._state() if self.error is None else (math.nan,)
         if self.error is not None or not math.isfinite(sum(x)):
-            return self.refuse_input(current_time, zip(self.input_names, x))
+            return self.refuse_input(current_time, self._used())
         before = self._law.theta_hat
         if not math.isfinite(self._law.advance(current_time, step_size, *x)):
             self._law.theta_hat = before
             self.log_error(f"{self.modelName}: theta_hat would overflow at t = "
-                           f"{current_time:.6g} s; step refused")
+                           f"{current_time:.6g} s for inputs {self._used()}; step refused")
             return False
         self.time = current_time + step_size
         self._out = None

@@ -11,8 +11,7 @@ def test_benchmark_runs_and_cosimulation_equals_direct_loop(fmus, fmus3, tmp_pat
     res = bench.run_benchmark(fmu_dir, stop=0.5, repeat=1, log=lambda *a: None,
                               fmu3_dir=fmus3["IWIPPlant"].parent)
     assert res["steps"] == 500
-    for key in ("a_floor", "b_direct", "c_cosim", "c3_cosim_fmi3", "cg_cosim_generated",
-                "d_scipy"):
+    for key in ("a_floor", "b_direct", "c_cosim", "c3_cosim_fmi3", "d_scipy"):
         row = res["rows"][key]
         assert row["seconds"] > 0
         np.testing.assert_allclose(row["us_per_step"], row["seconds"] / 500 * 1e6)
@@ -21,7 +20,6 @@ def test_benchmark_runs_and_cosimulation_equals_direct_loop(fmus, fmus3, tmp_pat
     # the co-simulation computes exactly what the direct loop computes (measured 4e-15)
     assert res["cosim_vs_direct_max_relative_difference"] < 1e-12
     assert res["fmi3_vs_fmi2_max_abs_difference"] == 0.0          # same logic, same floats
-    assert res["generated_vs_hand_max_relative_difference"] < 1e-12   # measured 7.8e-16
 
 
 def test_accuracy_study_is_first_order(fmus):

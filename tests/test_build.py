@@ -39,8 +39,9 @@ def test_built_fmus_carry_the_loops_slave_files(tmp_path):
     built = build.build_fmus(tmp_path, names=["AdaptiveIDAPBC"])
     with zipfile.ZipFile(built["AdaptiveIDAPBC"]) as z:
         names = set(z.namelist())
-    for f in ("fmu_common.py", "fmu_fmi2.py", "controller_slave.py", "adaptive_idapbc.py"):
+    for f in ("fmu_common.py", "fmu_fmi2.py", "generated_slave.py", "adaptive_law.py",
+              "generated_iwip_controller.py", "adaptiveidapbc_fmi2.py"):
         assert f"resources/{f}" in names, f
-    assert "resources/controller/design.py" in names
-    assert "resources/plant_model/dynamics.py" in names
-    assert not any(n.startswith("resources/plant_slave") for n in names)
+    # the generated runtime only: neither the hand derivation nor the plant's module
+    assert not any(n.startswith(("resources/controller/", "resources/plant_model/",
+                                 "resources/generated_iwip_plant")) for n in names)

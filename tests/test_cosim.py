@@ -9,6 +9,7 @@ from cosim.reference import make_law
 from cosim.master import JACOBI
 from cosim.runner import simulate
 from plant_model import IWIPParameters, rhs
+from tests import hand_iwip
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +78,7 @@ def test_energy_certificate_along_sim2_cosimulation(fmus, sim2):
     """d/dt [Hd + (theta_hat - A)^2 / 2K] = -Kv yd^2 holds up to the sampling error: the
     residual is 0.08 % of the dissipated energy at h = 1 ms and halves with h (first order,
     the zero-order hold of u); a sign error anywhere would make it O(1)."""
-    design = make_law(sim2, "adaptive").design
+    design = hand_iwip.scenario_design(sim2, "adaptive")
     residuals = {}
     for h in (1e-3, 5e-4):
         data, _ = simulate(sim2, "adaptive", fmus, step=h, stop=20.0)
@@ -114,7 +115,7 @@ def test_cosimulation_against_continuous_reference_is_the_sampling_error(fmus, s
 
 def test_jacobi_controller_output_lags_one_step(fmus, sim2):
     data, _ = simulate(sim2, "standard", fmus, stop=1.0, order=JACOBI)
-    d = make_law(sim2, "standard").design
+    d = hand_iwip.scenario_design(sim2, "standard")
     x = np.column_stack([data[n] for n in ("q1", "q2", "p1", "p2")])
     lagged = np.array([d.u_ida(*row) for row in x[:-1]])
     np.testing.assert_allclose(data["u_ida"][1:], lagged, rtol=1e-13, atol=1e-15)

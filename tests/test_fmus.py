@@ -141,6 +141,6 @@ def test_many_fmi2_instances_in_one_process_keep_the_slave_module_alive(fmus, fm
             assert fmu.getReal([vr["q1"]]) == [0.2]
             fmu.terminate()
             release(fmu)
-        counts.append(sys.getrefcount(vars(sys.modules["iwip_plant"])))
-    assert sys.modules["iwip_plant"].IWIPPlant.__name__ == "IWIPPlant"
+        counts.append(sys.getrefcount(vars(sys.modules["iwipplant_fmi2"])))
+    assert sys.modules["iwipplant_fmi2"].IWIPPlant.__name__ == "IWIPPlant"
     assert len(set(counts[1:])) == 1, counts

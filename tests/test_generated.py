@@ -8,10 +8,11 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from cosim import loop as loop_mod
-from cosim import scenarios
+from cosim import reference, scenarios
 from cosim.build import build_fmus
 from cosim.master import CoSimulation, MasterError
 from cosim.runner import simulate
+from tests import hand_iwip
 from tests.fmu_helpers import open_fmu, release
 
 SIGNALS = ("q1", "q2", "p1", "p2", "u", "theta_hat", "Hd", "yd")
@@ -21,42 +22,51 @@ THESIS = [n for n in scenarios.available() if scenarios.load(n).system == "iwip"
 
 @pytest.fixture(scope="module")
 def gen_loop():
-    return loop_mod.get("generated:iwip")
+    return loop_mod.get("iwip")
 
 
 @pytest.fixture(scope="module")
-def gen_fmus(gen_loop, tmp_path_factory):
-    return build_fmus(tmp_path_factory.mktemp("gen"), loop=gen_loop)
+def gen_fmus(fmus):
+    return fmus
 
 
-def _compare(name, fmus, gen_fmus, stop=None):
-    """Largest difference of the generated loop to the hand loop, relative to each signal's
-    size (at least 1), over both runs of scenario ``name``."""
+@pytest.fixture
+def hand(monkeypatch):
+    """The hand derivation's loop registered under its own name."""
+    monkeypatch.setitem(loop_mod.REGISTRY, hand_iwip.NAME, "tests.hand_iwip:LOOP")
+    return hand_iwip.NAME
+
+
+def _compare(name, fmus, hand, stop=None):
+    """Largest difference of the co-simulated FMUs (generated code) to the hand derivation's
+    direct loop (plant_model's RK4 and controller.AdaptiveIDAPBC in Gauss-Seidel order),
+    relative to each signal's size (at least 1), over both runs of scenario ``name``; up to
+    the fall where the pendulum falls (the co-simulation stops there)."""
     s = scenarios.load(name)
-    g = replace(s, system="generated:iwip")
+    h = replace(s, system=hand)
     worst = 0.0
     for run in s.runs:
-        a, ra = simulate(s, run, fmus, stop=stop)
-        b, rb = simulate(g, run, gen_fmus, stop=stop, stop_when=s.loop.stop_when)
-        assert (ra.status, len(a)) == (rb.status, len(b)), run
-        for k in SIGNALS:
+        a, _ = simulate(s, run, fmus, stop=stop)
+        b = reference.direct_loop(h, run, stop=stop, fmus=fmus)[:len(a)]
+        assert len(a) == len(b) and a["time"][-1] == b["time"][-1], run
+        for k in ("q1", "q2", "p1", "p2", "u", "theta_hat"):
             worst = max(worst, float(np.max(np.abs(a[k] - b[k]))
-                                     / max(1.0, float(np.max(np.abs(a[k]))))))
+                                     / max(1.0, float(np.max(np.abs(b[k]))))))
     return worst
 
 
 @pytest.mark.parametrize("name", THESIS)
-def test_generated_iwip_equals_the_hand_written_fmus(fmus, gen_fmus, name):
-    """First 4 s of every thesis scenario (sim5 falls at 0.64 s in both): measured at most
-    1.5e-15 relative on q, p, u, theta_hat, Hd, yd."""
-    assert _compare(name, fmus, gen_fmus, stop=4.0) < 1e-12
+def test_generated_iwip_fmus_equal_the_hand_derivation(fmus, hand, name):
+    """First 4 s of every thesis scenario (sim5 falls at 0.64 s): the shipped FMUs, which run
+    the code generated from cosim/systems/iwip.toml, against the hand derivation."""
+    assert _compare(name, fmus, hand, stop=4.0) < 1e-12
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", THESIS)
-def test_generated_iwip_equals_the_hand_written_fmus_over_the_full_horizon(fmus, gen_fmus,
-                                                                          name):
-    assert _compare(name, fmus, gen_fmus) < 1e-12
+def test_generated_iwip_fmus_equal_the_hand_derivation_over_the_full_horizon(fmus, hand,
+                                                                           name):
+    assert _compare(name, fmus, hand) < 1e-12
 
 
 def test_generated_fmus_validate_and_carry_the_generated_runtime(gen_fmus, tmp_path):
@@ -72,7 +82,7 @@ def test_generated_fmus_validate_and_carry_the_generated_runtime(gen_fmus, tmp_p
 
 def test_generated_fmi3_fmus_give_the_fmi2_results(gen_loop, gen_fmus, tmp_path):
     gen3 = build_fmus(tmp_path / "fmu3", fmi=3, loop=gen_loop)
-    s = replace(scenarios.load("sim3"), system="generated:iwip")
+    s = scenarios.load("sim3")
     a, _ = simulate(s, "adaptive", gen_fmus, stop=2.0)
     b, _ = simulate(s, "adaptive", gen3, stop=2.0)
     for k in SIGNALS:
@@ -83,9 +93,13 @@ def test_generated_fmi3_fmus_give_the_fmi2_results(gen_loop, gen_fmus, tmp_path)
     ("controller", {"Kv": -1.0}, "Kv > 0 (leading minor 1) = -1 must be > 0"),
     ("controller", {"K1": -1e-6}, "Md > 0 (leading minor 1)"),
     ("controller", {"phi": 7}, "phi = 7 is not a regressor code (0 none, 1, 2, 3)"),
-    ("plant", {"I_2": -1.0}, "M leading minor 2"),
-    ("plant", {"r2": -0.1}, "R principal minor 1 = -0.1 must be >= 0"),
-    ("plant", {"r1": 0.3, "r2": -0.1}, "R principal minor 2 = -0.1 must be >= 0"),
+    ("controller", {"input_coordinates": 2}, "input_coordinates = 2 must be 0 (q1, q2, p1, "
+     "p2) or 1 (theta1, theta2, dtheta1, dtheta2)"),
+    ("controller", {"I_A": 0.0}, "parameter I_A = 0.0 must be > 0"),
+    ("plant", {"I_2": -1.0}, "parameter I_2 = -1.0 must be > 0"),
+    ("plant", {"L": -0.01}, "parameter L = -0.01 must be >= 0"),
+    ("plant", {"r2": -0.1}, "parameter r2 = -0.1 must be >= 0"),
+    ("plant", {"dM22": -5000.0}, "M^-1 + dM leading minor 2"),
 ])
 def test_invalid_parameters_are_refused_by_name(gen_loop, gen_fmus, comp, values, words):
     """The FMU logs the failed condition with status error at initialisation; the master
@@ -98,7 +112,7 @@ def test_invalid_parameters_are_refused_by_name(gen_loop, gen_fmus, comp, values
 
 
 def test_non_finite_input_refuses_the_step_and_state_rolls_back(gen_fmus):
-    plant, vr = open_fmu(gen_fmus["IwipPlant"], "p")
+    plant, vr = open_fmu(gen_fmus["IWIPPlant"], "p")
     try:
         x0 = plant.getReal([vr[n] for n in ("q1", "q2", "p1", "p2")])
         state = plant.getFMUstate()
@@ -115,3 +129,36 @@ def test_non_finite_input_refuses_the_step_and_state_rolls_back(gen_fmus):
             plant.doStep(1e-3, 1e-3)                               # fmi2Discard
     finally:
         release(plant)
+
+
+def test_committed_iwip_runtime_is_what_the_generator_writes(tmp_path):
+    """fmu_src/iwip/ (the shipped FMUs' code) equals a fresh generation from
+    cosim/systems/iwip.toml byte for byte; after a change of the description or the
+    generator, `idapbc generate iwip --out fmu_src` refreshes it."""
+    from controller import system
+    from cosim import generated, iwip
+
+    _, files = generated.generate(system.load(iwip.SYSTEM), tmp_path)
+    fresh = [files["plant"], files["controller"],
+             *(p for models in files["scripts"].values() for p in models.values())]
+    committed = [iwip.SOURCES["plant"], iwip.SOURCES["controller"],
+                 *(p for models in iwip.SOURCES["scripts"].values() for p in models.values())]
+    assert [p.name for p in fresh] == [p.name for p in committed]
+    for new, old in zip(fresh, committed):
+        assert new.read_text() == old.read_text(), f"{old} is stale: idapbc generate iwip --out fmu_src"
+
+
+def test_energy_budget_and_stalled_estimate_equal_the_hand_derivation():
+    """The report's analysis (computed with the generated Hd and Phi) against the hand
+    design: Hd(x0) - Hd(0), the well depth -2a of (4.12) and theta* = -Kp/(N1 N3)."""
+    from cosim.report import energy_budget, stalled_estimate
+
+    for name in ("sim3", "sim5", "sim7", "sim11"):
+        s = scenarios.load(name)
+        d = hand_iwip.scenario_design(s)
+        b = energy_budget(s)
+        x0 = s.loop.initial_state(s.loop.values(s, "adaptive"))
+        np.testing.assert_allclose(b["state"], d.Hd(*x0) - d.Hd_min(), rtol=1e-12)
+        np.testing.assert_allclose(b["well"], -2 * d.a, rtol=1e-12)
+        if s.loop.values(s, "adaptive")["controller"]["phi"] == 3:
+            np.testing.assert_allclose(stalled_estimate(s), -d.Kp / (d.N1 * d.N3), rtol=1e-9)

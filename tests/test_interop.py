@@ -185,10 +185,8 @@ def _fmpy_schedule(scenario, fmus, times):
     """``(q1, theta_hat)`` after each step of fmpy's SSP schedule, emulated with our plant
     and controller functions for the adaptive run of ``scenario``: every connector starts at
     0, each FMU steps with the connector values, then publishes its outputs."""
-    from plant_model import Integrator
-
     law, plant, x = scenario.loop.model(scenario, "adaptive", fmus)
-    integ = Integrator(plant)
+    integ = scenario.loop.integrator(plant)
     u_conn, x_conn = 0.0, (0.0,) * 4
     q1, theta_hat = [], []
     for t in times:

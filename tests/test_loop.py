@@ -11,6 +11,7 @@ from cosim import loop as loop_mod
 from cosim import scenarios
 from cosim.iwip import LOOP
 from cosim.runner import simulate
+from tests import hand_iwip
 
 
 def _scenario(tmp_path, text, name="user"):
@@ -91,7 +92,7 @@ def test_uncertainty_D11_sets_the_plants_dM(fmus):
     s = scenarios.load("sim6")
     plant = LOOP.parameters(s, "adaptive", fmus)["plant"]
     law = LOOP.law(LOOP.values(s, "adaptive", fmus))
-    (m1, m2), (_, m3) = law.design.Md
+    (m1, m2), (_, m3) = hand_iwip.scenario_design(s, fmus=fmus).Md
     c = (m1 + m2) / (m2 + m3)
     np.testing.assert_allclose([plant["dM11"], plant["dM12"], plant["dM22"]],
                                [15.0, -15.0 * c, 15.0 * c ** 2], rtol=1e-14)

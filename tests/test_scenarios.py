@@ -12,6 +12,7 @@ from cosim.reference import make_law
 from cosim.report import energy_budget, stalled_estimate
 from cosim.runner import simulate
 from tests.test_cosim import certificate_residual
+from tests import hand_iwip
 
 _CACHE = {}
 
@@ -49,7 +50,7 @@ def test_every_scenario_file_loads_with_the_thesis_values():
 
 def test_structured_dM_from_D11():
     s = scenarios.load("sim6")
-    d = make_law(s, "adaptive").design
+    d = hand_iwip.scenario_design(s, "adaptive")
     p = s.loop.parameters(s, "adaptive")["plant"]
     np.testing.assert_allclose([p["dM11"], p["dM12"], p["dM22"]],
                                [15.0, -15.0 * d.c, 15.0 * d.c ** 2], rtol=1e-15)
@@ -67,7 +68,7 @@ def test_energy_certificate_friction_and_inertia(fmus, name):
     sign of the true theta the residual is O(W) instead."""
     s = scenarios.load(name)
     law = make_law(s, "adaptive", fmus)
-    d, theta, K = law.design, s.loop.true_theta(s, fmus), law.K
+    d, theta, K = hand_iwip.scenario_design(s), s.loop.true_theta(s, fmus), law.K
     res = {}
     for h in (1e-3, 5e-4):
         data, _ = simulate(s, "adaptive", fmus, step=h, stop=20.0)
@@ -88,7 +89,7 @@ def test_energy_certificate_in_continuous_time(name):
     s = scenarios.load(name)
     ref = reference.continuous(s, "adaptive", stop=10.0, step=1e-3)
     law = make_law(s, "adaptive")
-    d, K = law.design, law.K
+    d, K = hand_iwip.scenario_design(s), law.K
     Hd = np.array([d.Hd(*x) for x in zip(ref["q1"], ref["q2"], ref["p1"], ref["p2"])])
     yd = np.array([d.yd(a, b) for a, b in zip(ref["p1"], ref["p2"])])
     W = Hd + (ref["theta_hat"] - s.loop.true_theta(s)) ** 2 / (2 * K)
@@ -137,7 +138,7 @@ def test_stalled_estimate_makes_every_wheel_angle_an_equilibrium():
     s = scenarios.load("sim7")
     th = stalled_estimate(s)
     np.testing.assert_allclose(th, -22.906, atol=1e-3)
-    law = AdaptiveIDAPBC(make_law(s, "adaptive").design, phi=regressors.INERTIA, K=7.08e3,
+    law = AdaptiveIDAPBC(hand_iwip.scenario_design(s, "adaptive"), phi=regressors.INERTIA, K=7.08e3,
                          theta_hat_0=th)
     for q2 in (-300.0, 1.0, 118.4):
         assert abs(law.outputs(0.0, 0.0, q2, 0.0, 0.0)[0]) < 1e-15 * max(1.0, abs(q2))

@@ -114,3 +114,21 @@ def test_a_described_systems_ssp_runs_in_the_ecos_binary(system_fmus, tmp_path):
     assert n >= 1999 and abs(ec["theta_hat"][-1]) > 0.1
     for name in ("q1", "q2", "theta_hat"):
         assert np.max(np.abs(ec[name] - ours[name][:n])) <= 5.1e-7, name
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"r2": -0.1}, "R principal minor 1 = -0.1 must be >= 0"),
+    ({"r1": 0.3, "r2": -0.1}, "R principal minor 2 = -0.1 must be >= 0"),
+])
+def test_negative_friction_is_refused_by_the_dissipation_minors(system_fmus, values, words):
+    """A description without parameter rules still refuses negative damping: the plant
+    checks every principal minor of R (here R = [[r1 + r2, -r2], [-r2, r2]])."""
+    from cosim import loop as loop_mod
+    from cosim.master import CoSimulation, MasterError
+
+    loop = loop_mod.get("reaction_wheel")
+    sim = CoSimulation(loop.component_fmus(system_fmus), list(loop.connections),
+                       {"plant": values})
+    with pytest.raises(MasterError) as err:
+        sim.run(stop=0.01, step=1e-3)
+    assert "initialization refused" in str(err.value) and words in str(err.value)

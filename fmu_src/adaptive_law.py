@@ -1,0 +1,57 @@
+"""The adaptive law of Propositions 3.1/3.2 over a generated controller model.
+
+``u = u_ida - Phi theta_hat``, ``theta_hat' = K Phi yd`` (thesis 3.2-3.4, 3.23-3.24), with
+``theta_hat`` integrated over each step with the state held. The generated controller FMUs
+run it, and the closed loop's monolithic references call the very same class. Standard
+library only.
+"""
+import math
+
+
+class GeneratedAdaptive:
+    """The adaptive law of Propositions 3.1/3.2 over a generated controller model (one input).
+
+    ``model`` is an instance of a class written by :mod:`controller.runtime` (methods
+    ``law``, ``phi_<code>``, ``phi_int_<code>``); the interface is :class:`AdaptiveIDAPBC`'s:
+    ``u = u_ida - Phi theta_hat``, ``theta_hat' = K Phi yd``, integrated over each step with
+    the state held. Pure Python: this runs in generated controller FMUs.
+    """
+
+    def __init__(self, model, phi=0, K=1.0, theta_hat_0=0.0, adaptive=True, codes=()):
+        if phi != 0 and phi not in codes:
+            raise ValueError(f"phi = {phi!r} is not a regressor code (0 none"
+                             + "".join(f", {c}" for c in codes) + ")")
+        if adaptive and phi != 0 and not K > 0.0:
+            raise ValueError(f"K = {K!r} must be > 0 when adaptation is on")
+        for name, value in (("K", K), ("theta_hat_0", theta_hat_0)):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} = {value!r} must be finite")
+        self.model, self.phi, self.K = model, phi, K
+        self.adaptive = bool(adaptive) and phi != 0
+        self.theta_hat = float(theta_hat_0)
+        self._phi = getattr(model, f"phi_{phi}", None)
+        self._phi_int = getattr(model, f"phi_int_{phi}", None)
+
+    def control(self, t, *x_theta):
+        """``(u, u_ida, u_adapt)`` for the state and an estimate (the last argument)."""
+        *x, theta_hat = x_theta
+        u_ida = self.model.law(t, *x)[0]
+        u_adapt = -self._phi(t, *x) * theta_hat if self.adaptive else 0.0
+        return (u_ida + u_adapt, u_ida, u_adapt)
+
+    def adaptation_rate(self, t, *x):
+        if not self.adaptive:
+            return 0.0
+        return self.K * self._phi(t, *x) * self.model.law(t, *x)[2]
+
+    def outputs(self, t, *x):
+        """``(u, u_ida, u_adapt, theta_hat, Hd, yd)``."""
+        u_ida, Hd, yd = self.model.law(t, *x)
+        u_adapt = -self._phi(t, *x) * self.theta_hat if self.adaptive else 0.0
+        return (u_ida + u_adapt, u_ida, u_adapt, self.theta_hat, Hd, yd)
+
+    def advance(self, t, h, *x):
+        if self.adaptive:
+            yd = self.model.law(t, *x)[2]
+            self.theta_hat += self.K * yd * self._phi_int(t, h, *x)
+        return self.theta_hat
