@@ -24,7 +24,9 @@ def compute(result, theta_true=None, status="ok", target=None):
     not settled), overshoot [%] (largest excursion of q1 past zero, of |q1(0)|), peak_u [N.m],
     int_u2 [N^2.m^2.s], iae_q1 [rad.s], final_theta_hat, theta_error (final minus true),
     ultimate_bound_q1 [rad] (max |q1| over the last 10 %), final_q2 [rad], max_abs_q1 [rad],
-    fallen_at [s] (first time |q1| > pi/2, None if never), tail_growth (max |q1| over the last
+    fallen_at [s] (first time |q1| > pi/2 after the run has been within pi/2, so that a
+    swing-up from below has not fallen when it arrives and stays; the start if it never
+    arrives; None if never), tail_growth (max |q1| over the last
     10 % divided by its max over 50-60 % of the run: above 1 the swing grows), verdict
     (converged, bounded, diverged).
     """
@@ -35,8 +37,13 @@ def compute(result, theta_true=None, status="ok", target=None):
     band = BAND * abs(q10) if q10 != 0 else 1e-4
     finite = bool(np.all(np.isfinite(q1)) and np.all(np.isfinite(u)))
     out = {"status": status, "duration": float(t[-1] - t[0]), "samples": int(len(t))}
-    fallen = np.nonzero(~(np.abs(q1) <= FALLEN_ANGLE))[0]
-    out["fallen_at"] = float(t[fallen[0]]) if len(fallen) else None
+    upright = np.abs(q1) <= FALLEN_ANGLE                 # NaN is not upright
+    arrived = np.nonzero(upright)[0]
+    if len(arrived) == 0:
+        out["fallen_at"] = float(t[0])
+    else:
+        fallen = np.nonzero(~upright[arrived[0]:])[0]
+        out["fallen_at"] = float(t[arrived[0] + fallen[0]]) if len(fallen) else None
     abs_q1 = np.abs(q1)
     outside = np.nonzero(abs_q1 > band)[0]
     if len(outside) == 0:
@@ -64,7 +71,7 @@ def compute(result, theta_true=None, status="ok", target=None):
         tail_growth=(float(np.nanmax(tail) / np.nanmax(window))
                      if len(window) and np.nanmax(window) > 0 else None),
     )
-    if not finite or out["max_abs_q1"] > FALLEN_ANGLE:
+    if not finite or out["fallen_at"] is not None:
         verdict = "diverged"
     elif settling is not None and out["ultimate_bound_q1"] <= band:
         verdict = "converged"
