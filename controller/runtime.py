@@ -15,6 +15,8 @@ modules (standard library only) from a :class:`controller.symbolic.SymbolicDesig
 
 The slaves ``fmu_src/generated_slave.py`` serve any such pair as FMUs. Design time only.
 """
+from dataclasses import dataclass
+
 import sympy as sp
 
 from . import codegen
@@ -104,8 +106,40 @@ def _table(rows):
     return "(\n" + "".join(f"    {row!r},\n" for row in rows) + ")"
 
 
+@dataclass
+class Parts:
+    """What both runtimes of one FMU are written from: the model's parameters (symbols, in
+    order), its methods (:mod:`controller.codegen`), a docstring, and the variable tables
+    (``{NAME: value}``, written into the Python module and read by the C writer)."""
+
+    name: str
+    params: list
+    methods: list
+    doc: str
+    origin: str
+    tables: dict
+
+
+def _python(parts, comments=None):
+    """The pure-Python module of ``parts``: the class and its tables."""
+    comments = comments or {}
+    src = codegen.python_class(parts.name + "Model", parts.params, parts.methods,
+                               doc=parts.doc, origin=parts.origin)
+    tail = ["", "", f"MODEL = {parts.name}Model"]
+    for key, value in parts.tables.items():
+        text = _table(value) if isinstance(value, list) else repr(value)
+        tail.append(f"{key} = {text}" + (f"   # {comments[key]}" if key in comments else ""))
+    return src.rstrip("\n") + "\n" + "\n".join(tail + [""])
+
+
 def plant_module(d):
     """Source of the plant's runtime module for design ``d``."""
+    return _python(plant_parts(d), {"NAME": "the FMU's model name", "CONDITIONS": "> 0",
+                                    "DISSIPATION": ">= 0"})
+
+
+def plant_parts(d):
+    """The :class:`Parts` of the plant of design ``d``."""
     s = d.system
     name = model_names(s)[0]
     dM = [d.dM[i, j] for i in range(s.n) for j in range(i, s.n)]
@@ -132,9 +166,6 @@ def plant_module(d):
                codegen.method("conditions", (), conditions + R,
                               doc="leading minors of M and M^-1 + dM (> 0), principal "
                               "minors of R (>= 0)")]
-    src = codegen.python_class(name + "Model", params, methods,
-                               doc=f"{s.title or s.name}: plant (generated).",
-                               origin=f"the system description {origin(s)}")
     info = [(q.name, q.value, _unit(q.unit, f"[parameters] {q.name}"), q.description)
             for q in s.parameters.values()]
     info += [(sym.name, 0.0, "1/(kg.m2)", f"inverse-inertia perturbation {sym.name}: "
@@ -149,22 +180,14 @@ def plant_module(d):
                + [(f"d{q.name}", "rad/s", f"velocity of {q.name}") for q in s.q]
                + [("H", "J", "true total energy of the plant")]
                + [(f"d{m.name}", "rad/s", f"rate of {m.name}") for m in s.measured])
-    tail = [
-        "", "",
-        f"MODEL = {name}Model",
-        f"NAME = {name!r}   # the FMU's model name",
-        f"TITLE = {s.title!r}",
-        f"PARAMETERS = {_table(info)}",
-        f"STATE = {_table(state)}",
-        f"INITIAL = {tuple(s.initial)!r}",
-        f"EQUILIBRIUM = {tuple(s.equilibrium)!r}",
-        f"RULES = {_rules(s.parameters.values())!r}",
-        f"INPUTS = {_table([(n, 'N.m', f'input {n}') for n in s.inputs])}",
-        f"OUTPUTS = {_table(outputs)}",
-        f"CONDITIONS = {tuple(labels)!r}   # > 0",
-        f"DISSIPATION = {tuple(label for _, label in R_minors)!r}   # >= 0",
-        ""]
-    return src.rstrip("\n") + "\n" + "\n".join(tail)
+    tables = {"NAME": name, "TITLE": s.title, "PARAMETERS": info, "STATE": state,
+              "INITIAL": tuple(s.initial), "EQUILIBRIUM": tuple(s.equilibrium),
+              "RULES": _rules(s.parameters.values()),
+              "INPUTS": [(n, "N.m", f"input {n}") for n in s.inputs], "OUTPUTS": outputs,
+              "CONDITIONS": tuple(labels),
+              "DISSIPATION": tuple(label for _, label in R_minors)}
+    return Parts(name, params, methods, f"{s.title or s.name}: plant (generated).",
+                 f"the system description {origin(s)}", tables)
 
 
 def _step_integral(phi, t, h):
@@ -191,6 +214,16 @@ def _controller_parameters(d, exprs):
 
 def controller_module(d):
     """Source of the controller's runtime module for design ``d``."""
+    return _python(controller_parts(d), {
+        "NAME": "the FMU's model name", "REGRESSORS": "(phi code, kind, theta)",
+        "MEASURED": "measured coordinates (input_coordinates = 1)", "CONDITIONS": "> 0"})
+
+
+def controller_parts(d):
+    """The :class:`Parts` of the controller of design ``d``: the law, each case's regressor
+    and its step integral, and the adaptive law composed symbolically per case (Propositions
+    3.1/3.2: ``u = u_ida - Phi theta_hat``; the increment ``K yd integral(Phi)`` of
+    ``theta_hat`` over a step with the state held), which the C runtime calls."""
     s = d.system
     name = model_names(s)[1]
     x = list(s.q) + list(s.p)
@@ -221,6 +254,16 @@ def controller_module(d):
                     codegen.method(f"phi_int_{code}", [s.t, h] + x, integral,
                                    doc=f"integral of Phi of case {code} over [t, t + h]")]
         exprs += [phi, integral]
+        if len(d.u_ida) == 1:
+            theta, gain = sp.Symbol("theta_hat", real=True), sp.Symbol("K", real=True)
+            u_adapt = -phi * theta
+            methods += [
+                codegen.method(f"adaptive_{code}", [s.t] + x + [theta],
+                               [law[0] + u_adapt, law[0], u_adapt, law[1], law[2]],
+                               doc=f"(u, u_ida, u_adapt, Hd, yd) of case {code}"),
+                codegen.method(f"increment_{code}", [s.t, h] + x + [gain],
+                               gain * law[2] * integral,
+                               doc=f"increment of theta_hat over [t, t + h], case {code}")]
         if r.direction is not None:
             v = [expand(e, s) for e in r.direction]
             methods.append(codegen.method(f"direction_{code}", (), v,
@@ -229,9 +272,6 @@ def controller_module(d):
         regressors.append((code, r.kind, r.theta))
     methods.append(codegen.method("conditions", (), conditions, doc="must all be > 0"))
     params = _controller_parameters(d, exprs)
-    src = codegen.python_class(name + "Model", params, methods,
-                               doc=f"{s.title or s.name}: IDA-PBC law (generated).",
-                               origin=f"the system description {origin(s)}")
     info = [(q.name, q.value, _unit(q.unit, f"[parameters] {q.name}"),
              "nominal " + (q.description or q.name)) for q in s.parameters.values()
             if q.symbol in params]
@@ -245,16 +285,84 @@ def controller_module(d):
                    for m in s.measured]
         inputs += [(f"d{m.name}", "rad/s", f"measured rate of {m.name} (input_coordinates = 1)")
                    for m in s.measured]
-    tail = [
-        "", "",
-        f"MODEL = {name}Model",
-        f"NAME = {name!r}   # the FMU's model name",
-        f"TITLE = {s.title!r}",
-        f"PARAMETERS = {_table(info)}",
-        f"INPUTS = {_table(inputs)}",
-        f"REGRESSORS = {_table(regressors)}   # (phi code, kind, theta)",
-        f"MEASURED = {len(s.measured)}   # measured coordinates (input_coordinates = 1)",
-        f"RULES = {_rules(q for q in s.parameters.values() if q.symbol in params)!r}",
-        f"CONDITIONS = {tuple(labels)!r}   # > 0",
-        ""]
-    return src.rstrip("\n") + "\n" + "\n".join(tail)
+    tables = {"NAME": name, "TITLE": s.title, "PARAMETERS": info, "INPUTS": inputs,
+              "REGRESSORS": regressors, "MEASURED": len(s.measured),
+              "RULES": _rules(q for q in s.parameters.values() if q.symbol in params),
+              "CONDITIONS": tuple(labels)}
+    return Parts(name, params, methods, f"{s.title or s.name}: IDA-PBC law (generated).",
+                 f"the system description {origin(s)}", tables)
+
+
+# -- the native (C) runtime ------------------------------------------------------------------
+_RULE_CODES = {"": 0, "> 0": 1, ">= 0": 2}
+
+
+def _c_strings(name, values):
+    from .ccodegen import _c_str
+
+    items = ", ".join(_c_str(v) for v in values) or '""'
+    return f"static const char *const {name}[] = {{{items}}};"
+
+
+def _c_ints(name, values):
+    return f"static const int {name}[] = {{{', '.join(str(int(v)) for v in values) or '0'}}};"
+
+
+def _c_common(parts):
+    """The C model of ``parts`` and the tables the native slave logic reads."""
+    from .ccodegen import c_model
+
+    t = parts.tables
+    rules = dict(t["RULES"])
+    names = [row[0] for row in t["PARAMETERS"]]
+    lines = [c_model(parts.params, parts.methods, doc=parts.doc, origin=parts.origin),
+             f'#define MODEL_NAME "{parts.name}"',
+             _c_strings("PARAM_NAMES", names),
+             _c_ints("PARAM_RULES", [_RULE_CODES[rules.get(n, "")] for n in names]),
+             _c_strings("INPUT_NAMES", [row[0] for row in t["INPUTS"]]),
+             f"#define N_INPUTS {len(t['INPUTS'])}"]
+    return lines
+
+
+def plant_c(d):
+    """C source of the plant's native model (equations, as :func:`plant_module`, and the
+    tables of its variables)."""
+    parts = plant_parts(d)
+    t = parts.tables
+    outputs = next(m for m in parts.methods if m.name == "outputs")
+    lines = _c_common(parts) + [
+        "#define MODEL_KIND_PLANT 1",
+        f"#define N_X {len(t['STATE'])}",
+        f"#define N_OUT_EXTRA {len(outputs.outputs)}",
+        f"#define N_STRICT {len(t['CONDITIONS'])}",
+        f"#define N_COND {len(t['CONDITIONS']) + len(t['DISSIPATION'])}",
+        _c_strings("STATE_NAMES", [row[0] for row in t["STATE"]]),
+        _c_strings("COND_LABELS", list(t["CONDITIONS"]) + list(t["DISSIPATION"]))]
+    return "\n".join(lines) + "\n"
+
+
+def controller_c(d):
+    """C source of the controller's native model: the law, the regressors and the adaptive
+    law per case (:func:`controller_parts`), dispatched by the regressor code."""
+    parts = controller_parts(d)
+    t = parts.tables
+    codes = [code for code, *_ in t["REGRESSORS"]]
+    n_x = len(t["INPUTS"]) // 2 if t["MEASURED"] else len(t["INPUTS"])
+    lines = _c_common(parts) + [
+        "#define MODEL_KIND_PLANT 0",
+        f"#define N_X {n_x}",
+        f"#define N_MEASURED {t['MEASURED']}",
+        f"#define N_STRICT {len(t['CONDITIONS'])}",
+        f"#define N_COND {len(t['CONDITIONS'])}",
+        f"#define N_CODES {len(codes)}",
+        _c_ints("CODES", codes),
+        _c_strings("COND_LABELS", t["CONDITIONS"])]
+    for fn in ("adaptive", "increment"):
+        lines += [f"static int model_{fn}(const Model *self, int code, const double *in, "
+                  "double *out)", "{", "    switch (code) {"]
+        lines += [f"    case {c}: model_{fn}_{c}(self, in, out); return 0;" for c in codes]
+        lines += ["    default: (void)self; (void)in; (void)out; return 1;", "    }", "}"]
+    if not t["MEASURED"]:
+        lines += ["static void model_from_measured(const Model *self, const double *in, "
+                  "double *out) { (void)self; (void)in; (void)out; }"]
+    return "\n".join(lines) + "\n"

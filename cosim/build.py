@@ -27,6 +27,14 @@ SRC = Path(fmu_src.__file__).resolve().parent
 #: Where ``idapbc build`` writes the FMUs of each FMI version.
 DEFAULT_DIRS = {2: Path("dist") / "fmu", 3: Path("dist") / "fmu3"}
 DEFAULT_DIR = DEFAULT_DIRS[2]
+#: Where ``idapbc build --runtime native`` writes the native FMUs (FMI 2.0).
+NATIVE_DIR = Path("dist") / "native"
+RUNTIMES = ("python", "native")
+
+
+def default_dir(fmi=2, runtime="python"):
+    """The build directory of FMI version ``fmi`` and ``runtime`` (python or native)."""
+    return NATIVE_DIR if runtime == "native" else DEFAULT_DIRS[fmi]
 #: The FMI binding and the version-neutral slave logic every FMU of that version carries.
 _BINDING = {2: [SRC / "fmu_common.py", SRC / "fmu_fmi2.py"],
             3: [SRC / "fmu_common.py", SRC / "fmu_fmi3.py"]}
@@ -43,9 +51,13 @@ def _loop(loop):
     return loop_mod.get() if loop is None else loop
 
 
-def _check_version(fmi):
+def _check_version(fmi, runtime="python"):
     if fmi not in _BINDING:
         raise BuildError(f"FMI version {fmi!r} is not built here (use 2 or 3)")
+    if runtime not in RUNTIMES:
+        raise BuildError(f"runtime {runtime!r} is not built here (use python or native)")
+    if runtime == "native" and fmi != 2:
+        raise BuildError("native FMUs are FMI 2.0 only so far (use --fmi 2)")
 
 
 def project_files(name=None, fmi=2, loop=None):
@@ -69,7 +81,8 @@ def _builder(fmi):
     return Fmi3Builder
 
 
-def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2, loop=None):
+def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2, loop=None,
+               runtime="python"):
     """Build FMUs into ``out_dir``; returns ``{model: path}``.
 
     ``fmi`` is 2 (pythonfmu, FMI 2.0) or 3 (pythonfmu3, FMI 3.0); ``scripts`` (``{model:
@@ -77,9 +90,12 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2, loop=None):
     ``needsExecutionTool=false`` and with FMU-state support declared, so importers that
     refuse execution tools accept them. Each FMU is written next to its target and renamed
     into place, so a process reading the old file never sees half a new one.
+    ``runtime="native"`` compiles the C twins instead (:mod:`cosim.native`).
     """
-    _check_version(fmi)
+    _check_version(fmi, runtime)
     loop = _loop(loop)
+    if runtime == "native":
+        return _build_native(out_dir, names, loop)
     scripts = scripts or loop.scripts[fmi]
     builder = _builder(fmi)
     out_dir = Path(out_dir)
@@ -102,6 +118,26 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2, loop=None):
     return built
 
 
+def _build_native(out_dir, names, loop):
+    from .native import NativeBuildError, build_native_fmu, sources
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    built = {}
+    try:
+        for name in names or loop.scripts[2]:
+            sources(loop, name)
+            tmp = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{name}.python"))
+            try:
+                python = build_fmus(tmp, [name], loop=loop)[name]
+                built[name] = build_native_fmu(python, loop, name, out_dir / f"{name}.fmu")
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+    except NativeBuildError as err:
+        raise BuildError(str(err)) from None
+    return built
+
+
 def _check_binary(path, fmi):
     """Refuse an FMU that lacks the shared library for this platform."""
     import zipfile
@@ -117,9 +153,9 @@ def _check_binary(path, fmi):
                              "its binaries?")
 
 
-def stale_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None):
+def stale_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None, runtime="python"):
     """``{model: reason}`` of the loop's FMUs in ``out_dir`` that are missing or older than
-    one of the sources they carry."""
+    one of the sources they carry (or, native, are compiled from)."""
     loop = _loop(loop)
     stale = {}
     for name, path in fmu_paths(out_dir, fmi, loop).items():
@@ -129,25 +165,30 @@ def stale_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None):
         sources = [loop.scripts[fmi][name]]
         for f in project_files(name, fmi, loop):
             sources += list(f.glob("*.py")) if f.is_dir() else [f]
+        if runtime == "native":
+            from .native import sources as native_sources
+
+            sources += native_sources(loop, name)
         newer = [s for s in sources if s.stat().st_mtime > path.stat().st_mtime]
         if newer:
             stale[name] = f"older than {newer[0].name}"
     return stale
 
 
-def ensure_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None, log=None):
+def ensure_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None, log=None, runtime="python"):
     """Build the FMUs that are missing or older than their sources; returns ``{model: path}``.
 
     ``log(message)`` (default: nothing) is told which FMU is rebuilt and why.
     """
     loop = _loop(loop)
+    _check_version(fmi, runtime)
     paths = fmu_paths(out_dir, fmi, loop)
-    stale = stale_fmus(out_dir, fmi, loop)
+    stale = stale_fmus(out_dir, fmi, loop, runtime)
     if stale:
         for name, why in stale.items():
             if log is not None:
-                log(f"building {paths[name]} (FMI {fmi}.0; {why})")
-        paths.update(build_fmus(out_dir, list(stale), fmi=fmi, loop=loop))
+                log(f"building {paths[name]} (FMI {fmi}.0, {runtime}; {why})")
+        paths.update(build_fmus(out_dir, list(stale), fmi=fmi, loop=loop, runtime=runtime))
     return paths
 
 

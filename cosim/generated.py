@@ -24,7 +24,7 @@ GEN_DIR = Path("dist") / "generated"
 _SRC = Path(fmu_src.__file__).resolve().parent
 #: Files whose change regenerates every system's sources.
 _GENERATOR = [Path(controller.__file__).resolve().parent / f for f in
-              ("system.py", "symbolic.py", "runtime.py", "codegen.py")]
+              ("system.py", "symbolic.py", "runtime.py", "codegen.py", "ccodegen.py")]
 _BINDINGS = {2: ("fmu_fmi2", "Fmi2Slave"), 3: ("fmu_fmi3", "Fmi3Slave")}
 
 
@@ -56,7 +56,9 @@ def layout(target, name, plant_name, ctrl_name):
     return {"plant": target / f"generated_{name}_plant.py",
             "controller": target / f"generated_{name}_controller.py",
             "scripts": {fmi: {model: target / f"{model.lower()}_fmi{fmi}.py"
-                              for model in (plant_name, ctrl_name)} for fmi in _BINDINGS}}
+                              for model in (plant_name, ctrl_name)} for fmi in _BINDINGS},
+            "c": {model: target / "native" / f"{model}_model.c"
+                  for model in (plant_name, ctrl_name)}}
 
 
 def generate(description, out_dir=None):
@@ -81,9 +83,13 @@ def generate(description, out_dir=None):
     files = layout(target, s.name, plant_name, ctrl_name)
     d = symbolic.design(s)
     if not (stamp.exists() and stamp.read_text().split()[0] == digest
-            and all(files[k].exists() for k in ("plant", "controller"))):
+            and all(p.exists() for p in [files["plant"], files["controller"],
+                                         *files["c"].values()])):
         _write(files["plant"], runtime.plant_module(d))
         _write(files["controller"], runtime.controller_module(d))
+        (target / "native").mkdir(exist_ok=True)
+        _write(files["c"][plant_name], runtime.plant_c(d))
+        _write(files["c"][ctrl_name], runtime.controller_c(d))
         _write(stamp, f"{digest} {runtime.origin(s)}\n")
     title = s.title or s.name
     for fmi, models in files["scripts"].items():
@@ -178,6 +184,9 @@ def loop_from_files(files, name, system, **overrides):
         name=name, system=system,
         components=dict(zip(COMPONENTS, (plant_name, ctrl_name))),
         scripts=files["scripts"],
+        native_models={plant_name: {"c": files["c"][plant_name], "module": files["plant"]},
+                       ctrl_name: {"c": files["c"][ctrl_name],
+                                   "module": files["controller"]}} if "c" in files else {},
         slave_files={plant_name: [*project, files["plant"]],
                      ctrl_name: [*project, files["controller"]]},
         connections=tuple((f"plant.{v}", f"controller.{v}") for v in state)

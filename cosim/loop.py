@@ -196,6 +196,10 @@ class ClosedLoop:
         from which the metrics measure them.
     estimate_labels : dict
         ``{regressor code: axis label}`` of the estimate in figures (what theta is, its unit).
+    native_models : dict
+        ``{model: {"c": path, "module": path}}``: the generated C model of each FMU and its
+        generated Python module (whose tables name the variables' roles), for the native
+        build (:mod:`cosim.native`); empty when the loop has none.
     rim : callable or None
         ``rim(values)``: the plant state at the rim of the closed-loop energy's well (the
         lowest saddle of Hd the trajectory must not pass), for the energy budget.
@@ -222,6 +226,7 @@ class ClosedLoop:
     target: dict = field(default_factory=dict)
     estimate_labels: dict = field(default_factory=dict)
     rim: object = None
+    native_models: dict = field(default_factory=dict)
 
     # -- FMUs ------------------------------------------------------------------------------
     def component_fmus(self, fmus):

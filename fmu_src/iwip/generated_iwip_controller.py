@@ -36,8 +36,8 @@ class AdaptiveIDAPBCModel:
         _p8 = _p4*_p7
         _p9 = -_p1 + _p8
         _p10 = Kp**2*_p2/(K1**2*_p9**2)
-        _c26 = -_p1*_p10 + _p10*_p8
-        _p12 = 1/_c26
+        _c30 = -_p1*_p10 + _p10*_p8
+        _p12 = 1/_c30
         _p13 = Kp/_p9
         _p14 = _p13/K1
         _p15 = I_2*_p14
@@ -51,8 +51,8 @@ class AdaptiveIDAPBCModel:
         _p23 = _p16 + _p20
         _p24 = -_p23
         _p25 = 1/_p24
-        _p26 = 1/I_2
-        _p27 = (1/2)*_p26
+        _c22 = 1/I_2
+        _p27 = (1/2)*_c22
         _p28 = _p13*_p25*_p27
         _p29 = -_p16 - _p18
         _c5 = _c18*_p29
@@ -63,10 +63,12 @@ class AdaptiveIDAPBCModel:
         _c15 = _p31/_p2
         _p36 = -1/2*_p16
         _p37 = -1/2*_p18 - _p36
-        _c24 = _p23/_p29
+        _c28 = _p23/_p29
         _p39 = (1/2)*_p20 + _p36
-        _p40 = _p29**2
-        _p41 = K1*_p25
+        _c24 = _c15*(_c28*_p37 + _p39)
+        _p41 = _p29**2
+        _p42 = K1*_p25
+        _c27 = _c22*_p42*(_c28*_p39 + _p23**2*_p37/_p41)
         _c0 = -Kv
         _c1 = _c13 + _p19
         _c2 = -_c13 - _p21
@@ -82,22 +84,29 @@ class AdaptiveIDAPBCModel:
         _c14 = -_p21
         _c16 = (1/2)*K1
         _c19 = 1/w
-        _c21 = -_p26
-        _c22 = _c15*(_c24*_p37 + _p39)
-        _c23 = -_p26*_p41*(_c24*_p39 + _p23**2*_p37/_p40)
-        _c25 = -_p20
-        _c27 = _c15*(K1*_c18**2*_p40 - _c17)
-        _c28 = -_p33*_p41
+        _c21 = -_c22
+        _c23 = -_c20
+        _c25 = -_c27
+        _c26 = -_c24
+        _c29 = -_p20
+        _c31 = _c15*(K1*_c18**2*_p41 - _c17)
+        _c32 = -_p33*_p42
         self._k_law = (_c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17,)
         self._k_from_measured = (I_2, _c18,)
         self._k_phi_1 = (w,)
         self._k_phi_int_1 = (w, _c19,)
+        self._k_adaptive_1 = (w, _c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17,)
+        self._k_increment_1 = (w, _c1, _c2, _c19,)
         self._k_phi_2 = (_c20, _c21,)
         self._k_phi_int_2 = (_c20, _c21,)
-        self._k_phi_3 = (_c5, _c6, _c9, _c10, _c22, _c23,)
-        self._k_phi_int_3 = (_c5, _c6, _c9, _c10, _c22, _c23,)
-        self._k_direction_3 = (_c24,)
-        self._k_conditions = (Kv, _c25, _c26, _c27, _c28,)
+        self._k_adaptive_2 = (_c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, _c22, _c23,)
+        self._k_increment_2 = (_c1, _c2, _c20, _c21,)
+        self._k_phi_3 = (_c5, _c6, _c9, _c10, _c24, _c25,)
+        self._k_phi_int_3 = (_c5, _c6, _c9, _c10, _c24, _c25,)
+        self._k_adaptive_3 = (_c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, _c26, _c27,)
+        self._k_increment_3 = (_c1, _c2, _c5, _c6, _c9, _c10, _c24, _c25,)
+        self._k_direction_3 = (_c28,)
+        self._k_conditions = (Kv, _c29, _c30, _c31, _c32,)
 
     @classmethod
     def from_params(cls, params, **kwargs):
@@ -133,6 +142,25 @@ class AdaptiveIDAPBCModel:
         _cos = math.cos
         return _c19*(_cos(t*w) - _cos(w*(step_size + t)))
 
+    def adaptive_1(self, t, q1, q2, p1, p2, theta_hat):
+        """(u, u_ida, u_adapt, Hd, yd) of case 1"""
+        w, _c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, = self._k_adaptive_1
+        _cos = math.cos
+        _sin = math.sin
+        _x0 = -theta_hat*_sin(t*w)
+        _x1 = _sin(q1)
+        _x2 = _c1*p1 + _c2*p2
+        _x3 = _c5*q1 + _c6*q2
+        _x4 = _c10*_x1 + _c9*_x3
+        _x5 = _c0*_x2 + _c11*_x4 + _c3*_x1 + _c4*_x3 + _c7*_x3 + _c8*_x4
+        return (_x0 + _x5, _x5, _x0, _c15*(_c16*(_x3*_x3) + _c17*_cos(q1)) + (1/2)*p1*(_c12*p1 + _c13*p2) + (1/2)*p2*(_c13*p1 + _c14*p2), _x2)
+
+    def increment_1(self, t, step_size, q1, q2, p1, p2, K):
+        """increment of theta_hat over [t, t + h], case 1"""
+        w, _c1, _c2, _c19, = self._k_increment_1
+        _cos = math.cos
+        return K*_c19*(_c1*p1 + _c2*p2)*(_cos(t*w) - _cos(w*(step_size + t)))
+
     def phi_2(self, t, q1, q2, p1, p2):
         """Phi of case 2"""
         _c20, _c21, = self._k_phi_2
@@ -143,29 +171,67 @@ class AdaptiveIDAPBCModel:
         _c20, _c21, = self._k_phi_int_2
         return step_size*(_c20*p1 + _c21*p2)
 
+    def adaptive_2(self, t, q1, q2, p1, p2, theta_hat):
+        """(u, u_ida, u_adapt, Hd, yd) of case 2"""
+        _c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, _c22, _c23, = self._k_adaptive_2
+        _cos = math.cos
+        _sin = math.sin
+        _x0 = theta_hat*(_c22*p2 + _c23*p1)
+        _x1 = _sin(q1)
+        _x2 = _c1*p1 + _c2*p2
+        _x3 = _c5*q1 + _c6*q2
+        _x4 = _c10*_x1 + _c9*_x3
+        _x5 = _c0*_x2 + _c11*_x4 + _c3*_x1 + _c4*_x3 + _c7*_x3 + _c8*_x4
+        return (_x0 + _x5, _x5, _x0, _c15*(_c16*(_x3*_x3) + _c17*_cos(q1)) + (1/2)*p1*(_c12*p1 + _c13*p2) + (1/2)*p2*(_c13*p1 + _c14*p2), _x2)
+
+    def increment_2(self, t, step_size, q1, q2, p1, p2, K):
+        """increment of theta_hat over [t, t + h], case 2"""
+        _c1, _c2, _c20, _c21, = self._k_increment_2
+        return K*step_size*(_c1*p1 + _c2*p2)*(_c20*p1 + _c21*p2)
+
     def phi_3(self, t, q1, q2, p1, p2):
         """Phi of case 3"""
-        _c5, _c6, _c9, _c10, _c22, _c23, = self._k_phi_3
+        _c5, _c6, _c9, _c10, _c24, _c25, = self._k_phi_3
         _sin = math.sin
         _x0 = _c5*q1 + _c6*q2
-        return _c22*(_c10*_sin(q1) + _c9*_x0) + _c23*_x0
+        return _c24*(_c10*_sin(q1) + _c9*_x0) + _c25*_x0
 
     def phi_int_3(self, t, step_size, q1, q2, p1, p2):
         """integral of Phi of case 3 over [t, t + h]"""
-        _c5, _c6, _c9, _c10, _c22, _c23, = self._k_phi_int_3
+        _c5, _c6, _c9, _c10, _c24, _c25, = self._k_phi_int_3
         _sin = math.sin
         _x0 = _c5*q1 + _c6*q2
-        return step_size*(_c22*(_c10*_sin(q1) + _c9*_x0) + _c23*_x0)
+        return step_size*(_c24*(_c10*_sin(q1) + _c9*_x0) + _c25*_x0)
+
+    def adaptive_3(self, t, q1, q2, p1, p2, theta_hat):
+        """(u, u_ida, u_adapt, Hd, yd) of case 3"""
+        _c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, _c26, _c27, = self._k_adaptive_3
+        _cos = math.cos
+        _sin = math.sin
+        _x0 = _c5*q1 + _c6*q2
+        _x1 = _sin(q1)
+        _x2 = _c10*_x1 + _c9*_x0
+        _x3 = theta_hat*(_c26*_x2 + _c27*_x0)
+        _x4 = _c1*p1 + _c2*p2
+        _x5 = _c0*_x4 + _c11*_x2 + _c3*_x1 + _c4*_x0 + _c7*_x0 + _c8*_x2
+        return (_x3 + _x5, _x5, _x3, _c15*(_c16*(_x0*_x0) + _c17*_cos(q1)) + (1/2)*p1*(_c12*p1 + _c13*p2) + (1/2)*p2*(_c13*p1 + _c14*p2), _x4)
+
+    def increment_3(self, t, step_size, q1, q2, p1, p2, K):
+        """increment of theta_hat over [t, t + h], case 3"""
+        _c1, _c2, _c5, _c6, _c9, _c10, _c24, _c25, = self._k_increment_3
+        _sin = math.sin
+        _x0 = _c5*q1 + _c6*q2
+        return K*step_size*(_c1*p1 + _c2*p2)*(_c24*(_c10*_sin(q1) + _c9*_x0) + _c25*_x0)
 
     def direction_3(self, ):
         """v of case 3: dM = theta v v^T"""
-        _c24, = self._k_direction_3
-        return (1, _c24)
+        _c28, = self._k_direction_3
+        return (1, _c28)
 
     def conditions(self, ):
         """must all be > 0"""
-        Kv, _c25, _c26, _c27, _c28, = self._k_conditions
-        return (_c25, _c26, Kv, _c27, _c28)
+        Kv, _c29, _c30, _c31, _c32, = self._k_conditions
+        return (_c29, _c30, Kv, _c31, _c32)
 
 
 MODEL = AdaptiveIDAPBCModel

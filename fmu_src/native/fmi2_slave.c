@@ -1,0 +1,398 @@
+/* FMI 2.0 co-simulation wrapper of the native FMUs, shared by every generated plant and
+ * controller: instances, variable access by value reference, statuses, logging and the
+ * FMU state. One translation unit: the generated model.c (equations and tables) and
+ * variables.c (the value references of the pythonfmu FMU's model description), then the
+ * shared logic and the plant's or the controller's behaviour.
+ *
+ * Statuses: an invalid configuration is fmi2Error at fmi2ExitInitializationMode with a
+ * message naming the parameter and the rule; a non-finite input, a state leaving the sane
+ * range or a step the integrator cannot take is fmi2Error at fmi2DoStep; the FMU state
+ * saved before such a step restores the instance bit for bit. Nothing here calls abort or
+ * exit, and every loop is bounded. */
+#include "fmi2Functions.h"
+#include "model.c"
+#include "variables.c"
+#include "slave_common.h"
+#if MODEL_KIND_PLANT
+#include "plant_logic.h"
+#else
+#include "controller_logic.h"
+#endif
+
+static int output_index(fmi2ValueReference vr)
+{
+    for (int i = 0; i < N_OUTPUTS; i++)
+        if (OUTPUT_VR[i] == vr) return i;
+    return -1;
+}
+
+static void set_starts(Instance *c)
+{
+    memset(&c->d, 0, sizeof c->d);
+    c->d.magic = DATA_MAGIC;
+    for (int i = 0; i < N_VARS; i++) c->d.rv[i] = VAR_START[i];
+    c->d.mode = MODE_INSTANTIATED;
+}
+
+static fmi2Status bad_vr(Instance *c, const char *call, fmi2ValueReference vr, const char *why)
+{
+    char m[MSG];
+    snprintf(m, sizeof m, "%s: value reference %u %s", call, (unsigned)vr, why);
+    log_error(c, m);
+    return fmi2Error;
+}
+
+/* -- common functions ------------------------------------------------------------------- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t n,
+                               const fmi2String categories[])
+{
+    (void)n; (void)categories;
+    if (!comp) return fmi2Error;
+    ((Instance *)comp)->logging = loggingOn;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
+                              fmi2String resourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    (void)resourceLocation; (void)visible;
+    if (!functions || fmuType != fmi2CoSimulation) return NULL;
+    Instance tmp;
+    memset(&tmp, 0, sizeof tmp);
+    tmp.cb = *functions;
+    snprintf(tmp.name, sizeof tmp.name, "%s", instanceName ? instanceName : MODEL_NAME);
+    if (!guid || strcmp(guid, MODEL_GUID) != 0) {
+        log_error(&tmp, "fmi2Instantiate: the GUID does not match the model description's");
+        return NULL;
+    }
+    Instance *c = calloc(1, sizeof *c);
+    if (!c) return NULL;
+    *c = tmp;
+    c->logging = loggingOn;
+    set_starts(c);
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) { free(comp); }
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    if (!comp) return fmi2Error;
+    ((Instance *)comp)->d.time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp)
+{
+    if (!comp) return fmi2Error;
+    ((Instance *)comp)->d.mode = MODE_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
+{
+    Instance *c = comp;
+    if (!c) return fmi2Error;
+    c->d.mode = MODE_STEP;
+    return logic_exit_initialization(c);
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp)
+{
+    if (!comp) return fmi2Error;
+    ((Instance *)comp)->d.mode = MODE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp)
+{
+    if (!comp) return fmi2Error;
+    set_starts(comp);
+    return fmi2OK;
+}
+
+/* -- variables -------------------------------------------------------------------------- */
+static fmi2Status get_values(Instance *c, const char *call, char type,
+                             const fmi2ValueReference vr[], size_t n, double *values)
+{
+    double out[N_OUTPUTS];
+    int have_out = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= N_VARS) return bad_vr(c, call, vr[i], "does not exist");
+        if (VAR_TYPE[vr[i]] != type) return bad_vr(c, call, vr[i], "is of another type");
+        int j = output_index(vr[i]);
+        if (j < 0) { values[i] = c->d.rv[vr[i]]; continue; }
+        if (!have_out) { plant_outputs(c, out); have_out = 1; }
+        values[i] = out[j];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                       fmi2Real value[])
+{
+    if (!comp) return fmi2Error;
+    return get_values(comp, "fmi2GetReal", 'R', vr, n, value);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                          fmi2Integer value[])
+{
+    if (!comp) return fmi2Error;
+    for (size_t i = 0; i < n; i++) {
+        double v;
+        fmi2Status s = get_values(comp, "fmi2GetInteger", 'I', vr + i, 1, &v);
+        if (s != fmi2OK) return s;
+        value[i] = (fmi2Integer)v;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                          fmi2Boolean value[])
+{
+    if (!comp) return fmi2Error;
+    for (size_t i = 0; i < n; i++) {
+        double v;
+        fmi2Status s = get_values(comp, "fmi2GetBoolean", 'B', vr + i, 1, &v);
+        if (s != fmi2OK) return s;
+        value[i] = v != 0.0;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                         fmi2String value[])
+{
+    (void)value;
+    if (!comp) return fmi2Error;
+    return n ? bad_vr(comp, "fmi2GetString", vr[0], "is not a String") : fmi2OK;
+}
+
+static fmi2Status set_value(Instance *c, const char *call, char type, fmi2ValueReference vr,
+                            double value)
+{
+    if (vr >= N_VARS) return bad_vr(c, call, vr, "does not exist");
+    if (VAR_TYPE[vr] != type) return bad_vr(c, call, vr, "is of another type");
+    if (VAR_CAUSALITY[vr] == 'o') return bad_vr(c, call, vr, "is an output");
+    if (VAR_CAUSALITY[vr] == 'p' && c->d.mode > MODE_INITIALIZATION)
+        return bad_vr(c, call, vr, "is a fixed parameter: set it before "
+                      "fmi2ExitInitializationMode");
+    c->d.rv[vr] = value;
+    if (VAR_CAUSALITY[vr] == 'i') logic_input_changed(c);
+    else c->d.out_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                       const fmi2Real value[])
+{
+    Instance *c = comp;
+    if (!c) return fmi2Error;
+    int bad = 0;
+    for (size_t i = 0; i < n; i++) {
+        fmi2Status s = set_value(c, "fmi2SetReal", 'R', vr[i], value[i]);
+        if (s != fmi2OK) return s;
+        bad |= VAR_CAUSALITY[vr[i]] == 'i' && !isfinite(value[i]);
+    }
+    if (bad) {                          /* as the pythonfmu slaves: logged, step refused */
+        char m[MSG] = "input ";
+        int k = 0;
+        for (int i = 0; i < N_INPUTS; i++) {
+            double v = c->d.rv[INPUT_VR[i]];
+            if (!isfinite(v)) {
+                if (k++) append(m, ", ");
+                append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, v);
+            }
+        }
+        append(m, " is not finite: the next step is refused");
+        log_error(c, m);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                          const fmi2Integer value[])
+{
+    if (!comp) return fmi2Error;
+    for (size_t i = 0; i < n; i++) {
+        fmi2Status s = set_value(comp, "fmi2SetInteger", 'I', vr[i], (double)value[i]);
+        if (s != fmi2OK) return s;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                          const fmi2Boolean value[])
+{
+    if (!comp) return fmi2Error;
+    for (size_t i = 0; i < n; i++) {
+        fmi2Status s = set_value(comp, "fmi2SetBoolean", 'B', vr[i], value[i] ? 1.0 : 0.0);
+        if (s != fmi2OK) return s;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                         const fmi2String value[])
+{
+    (void)value;
+    if (!comp) return fmi2Error;
+    return n ? bad_vr(comp, "fmi2SetString", vr[0], "is not a String") : fmi2OK;
+}
+
+/* -- FMU state -------------------------------------------------------------------------- */
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state)
+{
+    Instance *c = comp;
+    if (!c || !state) return fmi2Error;
+    Data *copy = *state ? (Data *)*state : malloc(sizeof(Data));
+    if (!copy) return fmi2Error;
+    *copy = c->d;
+    *state = copy;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state)
+{
+    Instance *c = comp;
+    if (!c || !state) return fmi2Error;
+    const Data *s = state;
+    if (s->magic != DATA_MAGIC) {
+        log_error(c, "fmi2SetFMUstate: not a state of this model");
+        return fmi2Error;
+    }
+    c->d = *s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state)
+{
+    (void)comp;
+    if (state) { free(*state); *state = NULL; }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state, size_t *size)
+{
+    (void)comp; (void)state;
+    *size = sizeof(Data);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byte bytes[],
+                                 size_t size)
+{
+    Instance *c = comp;
+    if (!c || !state || size < sizeof(Data)) return fmi2Error;
+    memcpy(bytes, state, sizeof(Data));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state)
+{
+    Instance *c = comp;
+    Data probe;
+    if (!c || !state) return fmi2Error;
+    if (size != sizeof(Data)) {
+        log_error(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this model");
+        return fmi2Error;
+    }
+    memcpy(&probe, bytes, sizeof probe);
+    if (probe.magic != DATA_MAGIC) {
+        log_error(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this model");
+        return fmi2Error;
+    }
+    Data *copy = malloc(sizeof(Data));
+    if (!copy) return fmi2Error;
+    *copy = probe;
+    *state = copy;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference u[],
+                                        size_t nu, const fmi2ValueReference z[], size_t nz,
+                                        const fmi2Real dv[], fmi2Real dz[])
+{
+    (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
+    if (comp) log_error(comp, "fmi2GetDirectionalDerivative is not provided");
+    return fmi2Error;
+}
+
+/* -- co-simulation ---------------------------------------------------------------------- */
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                       size_t n, const fmi2Integer order[],
+                                       const fmi2Real value[])
+{
+    (void)vr; (void)n; (void)order; (void)value;
+    if (comp) log_error(comp, "fmi2SetRealInputDerivatives: the FMU cannot interpolate inputs");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                        size_t n, const fmi2Integer order[], fmi2Real value[])
+{
+    (void)vr; (void)n; (void)order; (void)value;
+    if (comp) log_error(comp, "fmi2GetRealOutputDerivatives is not provided");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    (void)noSetFMUStatePriorToCurrentPoint;
+    Instance *c = comp;
+    if (!c) return fmi2Error;
+    if (c->d.mode != MODE_STEP) {
+        log_error(c, "fmi2DoStep: the FMU is not initialized (call fmi2ExitInitializationMode)");
+        return fmi2Error;
+    }
+    return logic_do_step(c, t, h);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) { (void)comp; return fmi2Error; }
+
+fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value)
+{
+    (void)comp; (void)s; (void)value;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value)
+{
+    Instance *c = comp;
+    if (!c || s != fmi2LastSuccessfulTime) return fmi2Discard;
+    *value = c->d.time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s,
+                                fmi2Integer *value)
+{
+    (void)comp; (void)s; (void)value;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s,
+                                fmi2Boolean *value)
+{
+    (void)comp;
+    if (s != fmi2Terminated) return fmi2Discard;
+    *value = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value)
+{
+    (void)comp; (void)s; (void)value;
+    return fmi2Discard;
+}

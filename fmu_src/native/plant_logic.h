@@ -1,0 +1,120 @@
+/* The plant of a generated system as a native slave: the behaviour of
+ * fmu_src/generated_slave.py's GeneratedPlantLogic (same checks, same messages), over the
+ * generated model_step (RK4, input held) and model_outputs. Hand-written, no equations. */
+
+static void initial_state(Instance *c, double *x)
+{
+    for (int i = 0; i < N_X; i++) x[i] = c->d.rv[X0_VR[i]];
+}
+
+/* Outputs (x..., model_outputs(x)...) into out; 0, or 1 when no model can be built yet. */
+static int plant_outputs(Instance *c, double *out)
+{
+    Data *d = &c->d;
+    if (d->out_valid) { memcpy(out, d->out, sizeof d->out); return 0; }
+    double x[N_X];
+    Model preview, *model = &d->model;
+    if (d->built) memcpy(x, d->x, sizeof x);
+    else {
+        char why[MSG];
+        initial_state(c, x);
+        if (build_model(c, &preview, why)) {
+            for (int i = 0; i < N_OUTPUTS; i++) out[i] = 0.0;
+            return 1;
+        }
+        model = &preview;
+    }
+    memcpy(out, x, sizeof x);
+    model_outputs(model, x, out + N_X);
+    if (d->built) { memcpy(d->out, out, sizeof d->out); d->out_valid = 1; }
+    return 0;
+}
+
+static fmi2Status logic_exit_initialization(Instance *c)
+{
+    Data *d = &c->d;
+    char why[MSG];
+    if (build_model(c, &d->model, why)) return refuse(c, why);
+    double x0[N_X], sum = 0.0;
+    initial_state(c, x0);
+    for (int i = 0; i < N_X; i++) {
+        if (!isfinite(x0[i])) {
+            char t[64];
+            py_repr(x0[i], t, sizeof t);
+            snprintf(why, MSG, "initial value %s_0 = %s must be finite", STATE_NAMES[i], t);
+            return refuse(c, why);
+        }
+        sum += fabs(x0[i]);
+    }
+    if (!(sum < MAX_STATE)) {
+        snprintf(why, MSG, "initial state (");
+        for (int i = 0; i < N_X; i++) { if (i) append(why, ", "); append_repr(why, x0[i]); }
+        append(why, N_X == 1 ? ",) is outside the sane range sum |x_i| < 1e+08"
+                             : ") is outside the sane range sum |x_i| < 1e+08");
+        return refuse(c, why);
+    }
+    memcpy(d->x, x0, sizeof x0);
+    d->built = 1;
+    d->out_valid = 0;
+    return fmi2OK;
+}
+
+static fmi2Status logic_do_step(Instance *c, double t, double h)
+{
+    Data *d = &c->d;
+    char m[MSG], tt[64];
+    double in[1 + N_X + N_INPUTS], sum = 0.0;
+    if (d->refused) return step_refused(c);
+    for (int i = 0; i < N_INPUTS; i++) sum += d->rv[INPUT_VR[i]];
+    if (!isfinite(sum)) {
+        m[0] = '\0';
+        append(m, "input ");
+        int bad = 0;
+        for (int i = 0; i < N_INPUTS; i++) {
+            double u = d->rv[INPUT_VR[i]];
+            if (!isfinite(u)) {
+                if (bad++) append(m, ", ");
+                append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, u);
+            }
+        }
+        if (!bad) append(m, "sum");
+        py_g(t, 6, tt, sizeof tt);
+        append(m, " at t = "); append(m, tt); append(m, " s is not finite; step refused");
+        log_error(c, m);
+        return fmi2Error;
+    }
+    in[0] = t;
+    memcpy(in + 1, d->x, sizeof d->x);
+    for (int i = 0; i < N_INPUTS; i++) in[1 + N_X + i] = d->rv[INPUT_VR[i]];
+    double x[N_X];
+    if (model_step(&d->model, in, h, x)) {
+        char hh[64], ms[64];
+        py_g(t, 6, tt, sizeof tt);
+        snprintf(hh, sizeof hh, "%g", h);
+        py_g(d->model.max_substep, 3, ms, sizeof ms);
+        snprintf(m, MSG, "the step at t = %s s failed (ValueError: a step of %s s needs more "
+                 "than %d RK4 substeps of at most %s s (stiff parameters)); step refused",
+                 tt, hh, MODEL_MAX_SUBSTEPS, ms);
+        log_error(c, m);
+        return fmi2Error;
+    }
+    double total = 0.0;
+    for (int i = 0; i < N_X; i++) total += fabs(x[i]);
+    if (!(total < MAX_STATE)) {
+        m[0] = '\0';
+        append(m, "state (");
+        for (int i = 0; i < N_X; i++) { if (i) append(m, ", "); append_repr(m, x[i]); }
+        py_g(t + h, 6, tt, sizeof tt);
+        append(m, ") at t = "); append(m, tt);
+        append(m, " s left the sane range sum |x_i| < 1e+08; step refused");
+        log_error(c, m);
+        return fmi2Error;
+    }
+    memcpy(d->x, x, sizeof x);
+    d->time = t + h;
+    d->out_valid = 0;
+    return fmi2OK;
+}
+
+/* Setting an input does not change the plant's outputs (they are the state's). */
+static void logic_input_changed(Instance *c) { (void)c; }

@@ -1,0 +1,178 @@
+/* What the native slaves share: the instance data, number formatting as Python writes
+ * numbers (so that a native FMU's messages are the pythonfmu FMU's, word for word), and
+ * logging. Hand-written; the equations and tables come from the generated model.c and
+ * variables.c included before this file. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define MAX_STATE 1e8            /* largest sum |x_i| a plant accepts (fmu_common.MAX_STATE) */
+#define MSG 1024
+
+enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED };
+
+/* Everything an FMU state holds: saved, restored and serialized as one block. */
+typedef struct {
+    unsigned magic;
+    double rv[N_VARS];           /* parameter and input values by value reference */
+    double time;                 /* time of the state [s] */
+    int mode;
+    int refused;                 /* a refused configuration: every step is refused */
+    char error[MSG];             /* why (the pythonfmu slaves' self.error) */
+    int built;                   /* plant: the state x is set; controller: the law is built */
+    Model model;
+    double x[N_X];               /* plant state */
+    double theta_hat;            /* controller estimate */
+    int phi, adaptive, measured;
+    double K;
+    int out_valid;
+    double out[N_OUTPUTS];
+} Data;
+
+#define DATA_MAGIC (0x49444150u ^ (unsigned)sizeof(Data))
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char name[256];
+    int logging;
+    Data d;
+} Instance;
+
+/* repr(float) of CPython: the shortest text that reads back as the same double, written
+ * in fixed notation for decimal exponents -4..15 (with ".0" when it is a whole number). */
+static void py_repr(double v, char *buf, size_t n)
+{
+    if (isnan(v)) { snprintf(buf, n, "nan"); return; }
+    if (isinf(v)) { snprintf(buf, n, v > 0 ? "inf" : "-inf"); return; }
+    if (v == 0.0) { snprintf(buf, n, signbit(v) ? "-0.0" : "0.0"); return; }
+    char tmp[64];
+    int p;
+    for (p = 1; p <= 17; p++) {
+        snprintf(tmp, sizeof tmp, "%.*e", p - 1, v);
+        if (strtod(tmp, NULL) == v) break;
+    }
+    int e = atoi(strchr(tmp, 'e') + 1);
+    if (e >= -4 && e < 16) {
+        int decimals = p - 1 - e;
+        snprintf(buf, n, "%.*f", decimals > 0 ? decimals : 0, v);
+        if (!strchr(buf, '.')) strncat(buf, ".0", n - strlen(buf) - 1);
+    } else {
+        char mant[40];
+        snprintf(mant, sizeof mant, "%.*e", p - 1, v);
+        char *ep = strchr(mant, 'e');
+        *ep = '\0';
+        snprintf(buf, n, "%se%c%02d", mant, e < 0 ? '-' : '+', abs(e));
+    }
+}
+
+/* format(v, ".6g") (and ".3g") of CPython. */
+static void py_g(double v, int digits, char *buf, size_t n)
+{
+    if (isnan(v)) snprintf(buf, n, "nan");
+    else if (isinf(v)) snprintf(buf, n, v > 0 ? "inf" : "-inf");
+    else snprintf(buf, n, "%.*g", digits, v);
+}
+
+static void append(char *buf, const char *text)
+{
+    strncat(buf, text, MSG - strlen(buf) - 1);
+}
+
+static void append_repr(char *buf, double v)
+{
+    char t[64];
+    py_repr(v, t, sizeof t);
+    append(buf, t);
+}
+
+static void log_message(Instance *c, fmi2Status status, const char *message)
+{
+    if (!c->cb.logger) return;
+    char escaped[2 * MSG];
+    size_t j = 0;
+    for (size_t i = 0; message[i] && j < sizeof escaped - 2; i++) {
+        if (message[i] == '%') escaped[j++] = '%';
+        escaped[j++] = message[i];
+    }
+    escaped[j] = '\0';
+    c->cb.logger(c->cb.componentEnvironment, c->name, status,
+                 status == fmi2Error ? "logStatusError" : "logAll", escaped);
+}
+
+/* Log "<model>: <text>" with status error. */
+static void log_error(Instance *c, const char *text)
+{
+    char m[MSG + 64];
+    snprintf(m, sizeof m, "%s: %s", MODEL_NAME, text);
+    log_message(c, fmi2Error, m);
+}
+
+/* Refuse the configuration: remember why, log it; every later step is refused. */
+static fmi2Status refuse(Instance *c, const char *why)
+{
+    c->d.refused = 1;
+    snprintf(c->d.error, MSG, "%s", why);
+    log_error(c, why);
+    return fmi2Error;
+}
+
+/* The step is refused because the configuration was; logs it. */
+static fmi2Status step_refused(Instance *c)
+{
+    char m[MSG + 32];
+    snprintf(m, sizeof m, "step refused: %s", c->d.error);
+    log_error(c, m);
+    return fmi2Error;
+}
+
+/* The model for the current parameter values: each finite, each keeping its rule, no
+ * division by zero in the generated equations. 0, or 1 with the reason in ``why``. */
+static int build_model(Instance *c, Model *model, char *why)
+{
+    double p[MODEL_N_PARAMS > 0 ? MODEL_N_PARAMS : 1];
+    char t[64];
+    for (int i = 0; i < MODEL_N_PARAMS; i++) {
+        p[i] = c->d.rv[PARAM_VR[i]];
+        if (!isfinite(p[i])) {
+            py_repr(p[i], t, sizeof t);
+            snprintf(why, MSG, "parameter %s = %s must be finite", PARAM_NAMES[i], t);
+            return 1;
+        }
+    }
+    for (int i = 0; i < MODEL_N_PARAMS; i++) {
+        int rule = PARAM_RULES[i];
+        if ((rule == 1 && !(p[i] > 0.0)) || (rule == 2 && !(p[i] >= 0.0))) {
+            py_repr(p[i], t, sizeof t);
+            snprintf(why, MSG, "parameter %s = %s must be %s", PARAM_NAMES[i], t,
+                     rule == 1 ? "> 0" : ">= 0");
+            return 1;
+        }
+    }
+    if (model_init(model, p, 1e-3) != 0) {
+        snprintf(why, MSG, "the parameters give a division by zero in the generated equations");
+        int zeros = 0;
+        for (int i = 0; i < MODEL_N_PARAMS; i++) {
+            if (p[i] == 0.0) {
+                append(why, zeros++ ? ", " : " (parameters at 0: ");
+                append(why, PARAM_NAMES[i]);
+            }
+        }
+        if (zeros) append(why, ")");
+        return 1;
+    }
+    double cond[N_COND > 0 ? N_COND : 1];
+    model_conditions(model, NULL, cond);
+    for (int i = 0; i < N_COND; i++) {
+        int ok = i < N_STRICT ? cond[i] > 0.0 : cond[i] >= 0.0;
+        if (!ok) {
+            py_g(cond[i], 6, t, sizeof t);
+            snprintf(why, MSG, "%s%s = %s must be %s%s", MODEL_KIND_PLANT ? "" : "the design fails: ",
+                     COND_LABELS[i], t, i < N_STRICT ? ">" : ">=", " 0");
+            if (MODEL_KIND_PLANT) append(why, " (check the parameters)");
+            return 1;
+        }
+    }
+    return 0;
+}
