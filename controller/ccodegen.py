@@ -13,9 +13,9 @@ Every plain method takes its arguments as one array ``in`` (in the order of ``Me
 and writes its outputs to ``out``; the RK4 step takes ``in = (t, x..., u...)`` and writes
 the state at ``t + h`` to ``out``, returning 1 (nothing written) when the step needs more
 than ``MAX_SUBSTEPS`` substeps, as the Python method raises. ``model_init`` stores the
-parameters and every parameter-only subexpression, and returns the index of the first
-stored value that is not finite plus one (a division by zero or an overflow in the
-generated equations), else 0. The lifting of parameter-only parts, the common
+parameters and every parameter-only subexpression, and returns the position (from 1) of
+the first subexpression that is not finite (a division by zero or an overflow in the
+generated equations; the Python ``__init__`` raises OverflowError then), else 0. The lifting of parameter-only parts, the common
 subexpressions and the RK4 statements are :mod:`controller.codegen`'s, in the same order;
 floats are written by ``repr`` (exact), so the C code computes what the Python code
 computes, operation for operation.
@@ -32,7 +32,7 @@ _C_RESERVED = frozenset("""auto break case char const continue default do double
 extern float for goto if inline int long register restrict return short signed sizeof static
 struct switch typedef union unsigned void volatile while _Bool _Complex _Imaginary
 sin cos tan asin acos atan atan2 sinh cosh tanh exp log log10 sqrt pow fabs fmax fmin ceil
-floor fmod isfinite NAN INFINITY M_PI self in out h Model""".split())
+floor fmod isfinite NAN INFINITY M_PI self in out Model""".split())
 
 
 class _CPrinter(C99CodePrinter):
@@ -109,12 +109,10 @@ def c_model(parameters, methods, constants=None, doc="", origin="sympy expressio
     else:
         init.append("    self->max_substep = max_substep;")
     init.append(f"    self->max_h = {r.max_substeps if r else 1} * self->max_substep;")
-    init.append("    {")
-    init.append("        const double *v = &self->" + stored[0] + ";" if stored else
-                "        const double *v = &self->max_substep;")
-    init += [f"        for (int i = 0; i < {len(stored)}; i++)",
-             "            if (!isfinite(v[i])) return i + 1;",
-             "    }", "    return 0;", "}", ""]
+    checked = [s.name for s, _ in temps + assigns] + [f"self->{c}" for c, _ in const_values]
+    for i, name in enumerate(checked):      # as the Python __init__: all finite or refused
+        init.append(f"    if (!isfinite({name})) return {i + 1};")
+    init += ["    return 0;", "}", ""]
     lines += init
     for body in bodies:
         lines += body + [""]

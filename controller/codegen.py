@@ -420,6 +420,10 @@ def _init_lines(params, constants, consts, rk4, bodies):
         out.append(f"    {s.name} = {printer.doprint(e)}")
     for cname, e in const_values:
         out.append(f"    self.{cname} = {printer.doprint(e)}")
+    names = [s.name for s, _ in temps + assigns] + [f"self.{c}" for c, _ in const_values]
+    if names:                   # a division by zero or an overflow: refused as in C
+        out += ["    if not all(map(math.isfinite, (" + ", ".join(names) + ",))):",
+                "        raise OverflowError(\"a parameter-only subexpression is not finite\")"]
     for _, (mname, used) in bodies:
         names = sorted(used, key=_const_key(params))
         if names:

@@ -187,7 +187,8 @@ def ensure_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None, log=None, runtime="python
     if stale:
         for name, why in stale.items():
             if log is not None:
-                log(f"building {paths[name]} (FMI {fmi}.0, {runtime}; {why})")
+                native = ", native" if runtime == "native" else ""
+                log(f"building {paths[name]} (FMI {fmi}.0{native}; {why})")
         paths.update(build_fmus(out_dir, list(stale), fmi=fmi, loop=loop, runtime=runtime))
     return paths
 

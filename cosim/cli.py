@@ -12,7 +12,7 @@ import sys
 
 from . import metrics as metrics_mod
 from . import scenarios
-from .build import DEFAULT_DIR, DEFAULT_DIRS, BuildError, build_fmus
+from .build import DEFAULT_DIR, RUNTIMES, BuildError, build_fmus, default_dir
 from .loop import LoopError
 from .master import GAUSS_SEIDEL, JACOBI, MasterError
 from .sweep import SweepError
@@ -60,10 +60,10 @@ def _cmd_generate(args):
 def _cmd_build(args):
     from . import loop as loop_mod
 
-    out = args.out or DEFAULT_DIRS[args.fmi]
+    out = args.out or default_dir(args.fmi, args.runtime)
     loop = loop_mod.get(args.system) if args.system else None
-    for name, path in build_fmus(out, fmi=args.fmi, loop=loop).items():
-        print(f"{name}: {path} (FMI {args.fmi}.0)")
+    for name, path in build_fmus(out, fmi=args.fmi, loop=loop, runtime=args.runtime).items():
+        print(f"{name}: {path} (FMI {args.fmi}.0, {args.runtime})")
     return 0
 
 
@@ -91,9 +91,10 @@ def _cmd_run(args):
                         ("--output-interval", args.output_interval)):
         if value is not None and not value > 0:
             raise UsageError(f"{flag} {value} must be > 0")
-    out = run_scenario(scenario, args.out, fmu_dir=args.fmu_dir or DEFAULT_DIRS[args.fmi],
+    out = run_scenario(scenario, args.out,
+                       fmu_dir=args.fmu_dir or default_dir(args.fmi, args.runtime),
                        step=args.step, stop=args.stop, order=args.master, fmi=args.fmi,
-                       output_interval=args.output_interval)
+                       output_interval=args.output_interval, runtime=args.runtime)
     print(metrics_mod.table([(f"{scenario.name} {r}", m) for r, m in out["metrics"].items()]))
     if rule is not None and rule.references:     # run only what was asked for
         print(f"claim: compared with {', '.join(sorted(rule.references))}; judge it with "
@@ -155,7 +156,7 @@ def _cmd_sweep(args):
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers} must be >= 1")
     s = run_sweep(args.spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                  fmu_dir=args.fmu_dir)
+                  fmu_dir=args.fmu_dir or default_dir(2, args.runtime), runtime=args.runtime)
     print(f"{s['spec']}: {s['points']} points, {s['computed']} simulations computed, "
           f"{s['skipped']} already done, "
           + ("no cluster started" if s["workers"] is None else f"{s['workers']} workers")
@@ -172,8 +173,8 @@ def _cmd_export_ssp(args):
     from .ssp import export_ssp
 
     scenario = scenarios.load(args.scenario)
-    fmus = ensure_fmus(args.fmu_dir or DEFAULT_DIRS[args.fmi], args.fmi, loop=scenario.loop,
-                       log=stderr_log)
+    fmus = ensure_fmus(args.fmu_dir or default_dir(args.fmi, args.runtime), args.fmi,
+                       loop=scenario.loop, log=stderr_log, runtime=args.runtime)
     path = export_ssp(scenario, args.out, fmus, run=args.run)
     packed = ", ".join(f"resources/{model}.fmu" for model in scenario.loop.components.values())
     print(f"wrote {path} (SystemStructure.ssd, {packed}, resources/{scenario.name}.ssv; "
@@ -198,7 +199,11 @@ def parser():
                    help="FMI version: 2 (pythonfmu, default) or 3 (pythonfmu3)")
     b.add_argument("--system", help="a system description (cosim/systems/NAME.toml or a "
                    "path): its generated plant and controller FMUs")
-    b.add_argument("--out", help="output directory (dist/fmu, dist/fmu3 for --fmi 3)")
+    b.add_argument("--out", help="output directory (dist/fmu, dist/fmu3 for --fmi 3, "
+                   "dist/native for --runtime native)")
+    b.add_argument("--runtime", choices=RUNTIMES, default="python",
+                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   "C compiler)")
     b.set_defaults(func=_cmd_build)
     de = sub.add_parser("design", help="derive the IDA-PBC design of a system description")
     de.add_argument("system", help="system name (cosim/systems/NAME.toml) or path to a .toml")
@@ -227,6 +232,9 @@ def parser():
     r.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="co-simulate the FMI 2.0 (default) or FMI 3.0 FMUs")
     r.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu, dist/fmu3 for --fmi 3)")
+    r.add_argument("--runtime", choices=RUNTIMES, default="python",
+                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   "C compiler)")
     r.set_defaults(func=_cmd_run)
     rep = sub.add_parser("report", help="run every scenario and write the reproduction report")
     rep.add_argument("--out", help=f"report file ({FULL_REPORT}; with --only: "
@@ -248,7 +256,10 @@ def parser():
     sw.add_argument("--scheduler", help="address of an existing dask scheduler")
     sw.add_argument("--workers", type=int, help="LocalCluster processes (default: one per core)")
     sw.add_argument("--out", help="output directory (results/sweeps/NAME)")
-    sw.add_argument("--fmu-dir", default=str(DEFAULT_DIR), help="where FMUs are built")
+    sw.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu; dist/native)")
+    sw.add_argument("--runtime", choices=RUNTIMES, default="python",
+                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   "C compiler)")
     sw.set_defaults(func=_cmd_sweep)
     ex = sub.add_parser("export-ssp", help="the closed loop of a scenario as an SSP 1.0 package")
     ex.add_argument("scenario", help="scenario name or TOML path")
@@ -258,6 +269,9 @@ def parser():
     ex.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                     help="pack the FMI 2.0 (default) or FMI 3.0 FMUs")
     ex.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu, dist/fmu3 for --fmi 3)")
+    ex.add_argument("--runtime", choices=RUNTIMES, default="python",
+                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   "C compiler)")
     ex.set_defaults(func=_cmd_export_ssp)
     return p
 

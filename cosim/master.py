@@ -464,9 +464,10 @@ class CoSimulation:
         for name, c in comps.items():
             try:
                 c.fmu.exitInitializationMode()
-            except Exception:
-                raise MasterError(f"{name}: initialization failed"
-                                  f"{c.last_message() or ' - check its parameters'}") from None
+            except Exception:           # fmi2Error: refused if the FMU said why
+                raise MasterError(f"{name}: initialization "
+                                  + (f"refused{c.last_message()}" if c.messages else
+                                     "failed - check its parameters")) from None
             if c.messages:
                 raise MasterError(f"{name}: initialization refused{c.last_message()}")
             c.fresh = False

@@ -149,7 +149,7 @@ def _headers():
     return [folder / h for h in HEADERS]
 
 
-def _compile(unzip, build_dir):
+def _compile(unzip, build_dir, model):
     """fmpy's CMake project for the source FMU in ``unzip``, configured and built quietly."""
     import subprocess
 
@@ -167,7 +167,7 @@ def _compile(unzip, build_dir):
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             tail = (done.stdout + done.stderr).strip().splitlines()[-12:]
-            raise NativeBuildError(f"compiling {unzip.name} failed: {' '.join(cmd[:2])}:\n"
+            raise NativeBuildError(f"compiling {model} failed: {' '.join(cmd[:2])}:\n"
                                    + "\n".join(tail) + "\n(is a C compiler installed? "
                                    "Debian: apt-get install gcc)")
 
@@ -186,7 +186,7 @@ def build_native_fmu(python_fmu, loop, model, out_path):
     with zipfile.ZipFile(python_fmu) as z:
         text = z.read("modelDescription.xml").decode("utf-8")
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, TOOL + text)) + "}"
-    out_path = Path(out_path)
+    out_path = Path(out_path).resolve()
     with tempfile.TemporaryDirectory(dir=out_path.parent, prefix=f".{model}.native") as tmp:
         unzip = Path(tmp) / "fmu"
         src = unzip / "sources"
@@ -200,7 +200,7 @@ def build_native_fmu(python_fmu, loop, model, out_path):
         shutil.copy(c_model, src / "model.c")
         (src / "variables.c").write_text(variables_c(md, _module(module_path), guid))
         (src / "buildDescription.xml").write_text(build_description(model))
-        _compile(unzip, Path(tmp) / "build")
+        _compile(unzip, Path(tmp) / "build", model)
         partial = out_path.with_name(f".{out_path.name}.part")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
             for f in sorted(unzip.rglob("*")):

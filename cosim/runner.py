@@ -137,11 +137,13 @@ def simulate(scenario, run, fmus=None, step=None, stop=None, order=GAUSS_SEIDEL,
 
 
 def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, stop=None,
-                 order=GAUSS_SEIDEL, show_progress=True, fmi=2, output_interval=None):
+                 order=GAUSS_SEIDEL, show_progress=True, fmi=2, output_interval=None,
+                 runtime="python"):
     """Run every controller of a scenario; write CSVs, ``metrics.json`` and figures.
 
-    ``fmi`` selects the FMUs: 2 (FMI 2.0, pythonfmu) or 3 (FMI 3.0, pythonfmu3), built
-    into ``fmu_dir`` when missing or stale (and said so on stderr). The metrics are computed
+    ``fmi`` selects the FMUs: 2 (FMI 2.0, pythonfmu) or 3 (FMI 3.0, pythonfmu3), and
+    ``runtime`` python or native (C, :mod:`cosim.native`), built into ``fmu_dir`` when
+    missing or stale (and said so on stderr). The metrics are computed
     from every communication point; the CSVs and figures hold every ``output_interval`` [s]
     (default: the scenario's, else :func:`output_stride`'s choice), as fmpy's
     ``output_interval``.
@@ -154,7 +156,7 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
     if output_interval is None:
         output_interval = scenario.output_interval
     stride = output_stride(step, stop, output_interval)
-    fmus = ensure_fmus(fmu_dir, fmi, loop=scenario.loop, log=stderr_log)
+    fmus = ensure_fmus(fmu_dir, fmi, loop=scenario.loop, log=stderr_log, runtime=runtime)
     target = Path(out_dir) / scenario.name
     theta = scenario.loop.true_theta(scenario, fmus)
     first = ("time",) + tuple(name for _, name in scenario.loop.recorded())

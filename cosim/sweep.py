@@ -240,8 +240,11 @@ def _failed_row(task, err):
 
 
 def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir="dist/fmu",
-              show_progress=True, stream=None, client=None, on_row=None):
+              show_progress=True, stream=None, client=None, on_row=None, runtime="python"):
     """Run a sweep; returns a summary dict (points, tasks computed, points per second).
+
+    ``runtime``: the FMUs the workers run, python (pythonfmu) or native (C), built into
+    ``fmu_dir`` when missing or stale.
 
     A worker lost in the middle is survived: dask reruns its tasks elsewhere; a task whose
     workers keep dying becomes an ``error`` row; each key is written to ``points.jsonl`` once.
@@ -275,7 +278,7 @@ def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir="di
     log = out / "points.jsonl"
     done = read_done(log)
     todo = [t for t in tasks if t["key"] not in done]
-    fmus = ensure_fmus(fmu_dir, loop=spec["base_scenario"].loop)
+    fmus = ensure_fmus(fmu_dir, loop=spec["base_scenario"].loop, runtime=runtime)
     blobs = {name: Path(p).read_bytes() for name, p in fmus.items()}
     t0 = time.perf_counter()
     n_workers = None                        # no cluster needed: nothing left to compute

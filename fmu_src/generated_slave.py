@@ -23,7 +23,8 @@ _RULES = {"> 0": lambda v: v > 0.0, ">= 0": lambda v: v >= 0.0}
 
 def _model(gen, slave):
     """The generated model for the slave's parameter values (each must be finite and keep
-    its rule, ``gen.RULES``); a division by zero names the parameters at 0."""
+    its rule, ``gen.RULES``); a division by zero or an overflow in the parameter-only
+    subexpressions (a non-finite constant) is refused naming the parameters at 0."""
     values = {}
     for name, *_ in gen.PARAMETERS:
         value = float(getattr(slave, name))
@@ -35,9 +36,12 @@ def _model(gen, slave):
             raise ValueError(f"parameter {name} = {values[name]!r} must be {rule}")
     try:
         return gen.MODEL(**values)
-    except ZeroDivisionError:
+    except (ZeroDivisionError, OverflowError, ValueError, TypeError):
+        # a parameter-only subexpression is not finite (or not real): refused, as the
+        # native runtime refuses it (controller.ccodegen)
         zeros = [name for name, value in values.items() if value == 0.0]
-        raise ValueError("the parameters give a division by zero in the generated equations"
+        raise ValueError("the parameters give a division by zero or an overflow in the "
+                         "generated equations"
                          + (f" (parameters at 0: {', '.join(zeros)})" if zeros else "")) from None
 
 

@@ -16,6 +16,12 @@ def fmus3(tmp_path_factory):
     return build_fmus(tmp_path_factory.mktemp("fmu3"), fmi=3)
 
 
+@pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory):
+    """The same two FMUs as native (C) FMI 2.0 FMUs (cosim.native; CMake and a C compiler)."""
+    return build_fmus(tmp_path_factory.mktemp("native"), runtime="native")
+
+
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
 def any_fmus(request):
     """The FMI 2.0 pair, then the FMI 3.0 pair: for tests that must hold for both."""

@@ -91,6 +91,8 @@ class AdaptiveIDAPBCModel:
         _c29 = -_p20
         _c31 = _c15*(K1*_c18**2*_p41 - _c17)
         _c32 = -_p33*_p42
+        if not all(map(math.isfinite, (_p0, _p1, _p2, _p3, _p4, _c18, _c20, _p7, _p8, _p9, _p10, _c30, _p12, _p13, _p14, _p15, _p16, _c13, _p18, _p19, _p20, _p21, _p22, _p23, _p24, _p25, _c22, _p27, _p28, _p29, _c5, _p31, _p32, _p33, _c17, _c15, _p36, _p37, _c28, _p39, _c24, _p41, _p42, _c27, _c0, _c1, _c2, _c3, _c4, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c14, _c16, _c19, _c21, _c23, _c25, _c26, _c29, _c31, _c32,))):
+            raise OverflowError("a parameter-only subexpression is not finite")
         self._k_law = (_c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17,)
         self._k_from_measured = (I_2, _c18,)
         self._k_phi_1 = (w,)

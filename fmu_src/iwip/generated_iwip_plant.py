@@ -48,6 +48,8 @@ class IWIPPlantModel:
         _c7 = -_c0
         _c10 = _p1*_p3*(I_2*dM22 + _c8*dM11 + _c9*dM11*dM22 - _c9*dM12**2 + 1)
         _c12 = r1*r2
+        if not all(map(math.isfinite, (_c8, _p1, _c0, _p3, _c1, _c11, _c3, _c9, _c2, _c4, _c5, _c6, _c7, _c10, _c12,))):
+            raise OverflowError("a parameter-only subexpression is not finite")
         self._k_step = (r2, A, w, B, dM12, _c0, _c1, _c2, _c3, _c4,)
         self._k_rhs = (r2, A, w, B, dM12, _c0, _c1, _c2, _c3, _c4, _c5,)
         self._k_outputs = (B, dM12, _c0, _c1, _c3, _c6, _c7,)

@@ -26,6 +26,16 @@ static int plant_outputs(Instance *c, double *out)
     }
     memcpy(out, x, sizeof x);
     model_outputs(model, x, out + N_X);
+    double sum = 0.0;
+    for (int i = 0; i < N_OUTPUTS; i++) sum += out[i];
+    if (!isfinite(sum)) {               /* never hand out NaN: fail-safe zeros, logged */
+        char m[MSG] = "outputs not finite for the state (";
+        for (int i = 0; i < N_X; i++) { if (i) append(m, ", "); append_repr(m, x[i]); }
+        append(m, "); fail-safe zeros until they can be computed");
+        log_error(c, m);
+        for (int i = 0; i < N_OUTPUTS; i++) out[i] = 0.0;
+        return 1;
+    }
     if (d->built) { memcpy(d->out, out, sizeof d->out); d->out_valid = 1; }
     return 0;
 }

@@ -151,7 +151,8 @@ static int build_model(Instance *c, Model *model, char *why)
         }
     }
     if (model_init(model, p, 1e-3) != 0) {
-        snprintf(why, MSG, "the parameters give a division by zero in the generated equations");
+        snprintf(why, MSG, "the parameters give a division by zero or an overflow in the "
+                 "generated equations");
         int zeros = 0;
         for (int i = 0; i < MODEL_N_PARAMS; i++) {
             if (p[i] == 0.0) {

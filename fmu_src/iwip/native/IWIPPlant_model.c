@@ -72,11 +72,21 @@ static int model_init(Model *self, const double *params, double max_substep)
     const double _rate = fmax(sqrt(fabs(_c0*(B + _c3))), _c11*(fabs(_c0) + fabs(_c1) + 2*fabs(dM12)));
     self->max_substep = _rate > 0.0 ? fmin(max_substep, 0.01 / _rate) : max_substep;
     self->max_h = 100000 * self->max_substep;
-    {
-        const double *v = &self->m;
-        for (int i = 0; i < 28; i++)
-            if (!isfinite(v[i])) return i + 1;
-    }
+    if (!isfinite(_c8)) return 1;
+    if (!isfinite(_p1)) return 2;
+    if (!isfinite(_c0)) return 3;
+    if (!isfinite(_p3)) return 4;
+    if (!isfinite(_c1)) return 5;
+    if (!isfinite(_c11)) return 6;
+    if (!isfinite(_c3)) return 7;
+    if (!isfinite(_c9)) return 8;
+    if (!isfinite(_c2)) return 9;
+    if (!isfinite(_c4)) return 10;
+    if (!isfinite(_c5)) return 11;
+    if (!isfinite(_c6)) return 12;
+    if (!isfinite(_c7)) return 13;
+    if (!isfinite(_c10)) return 14;
+    if (!isfinite(_c12)) return 15;
     return 0;
 }
 
