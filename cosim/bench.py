@@ -10,6 +10,8 @@ c. our fmpy co-simulation of sim2 (adaptive), 60 s at h = 1 ms; c3. the same wit
    IWIP's system description (cosim/systems/iwip.toml).
 d. the monolithic scipy reference (continuous closed loop, DOP853).
 e. libcosim (libcosimpy) and ecos (ecospy), where installed.
+n. as c with the native (C) FMUs (cosim.native), and nf. the native FMI floor: native
+   no-op FMUs with the same variables, where CMake and a C compiler are installed.
 """
 import math
 from pathlib import Path
@@ -18,7 +20,7 @@ import time
 import numpy as np
 
 from . import reference, scenarios
-from .build import build_floor, ensure_fmus
+from .build import BuildError, build_floor, build_native_floor, ensure_fmus
 from .master import CoSimulation
 from .runner import closed_loop, simulate
 
@@ -75,6 +77,15 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
     floor = CoSimulation(noop, list(s.loop.connections), {})
     cosim = closed_loop(s, "adaptive", fmus)
     cosim3 = closed_loop(s, "adaptive", fmus3)
+    native = native_floor = None
+    try:                                    # CMake and a C compiler: the extra [native]
+        nat = ensure_fmus(Path(fmu_dir).with_name("native"), runtime="native")
+        native = closed_loop(s, "adaptive", nat)
+        native_floor = CoSimulation(build_native_floor(Path(fmu_dir).with_name("native")
+                                                       / "noop", s.loop),
+                                    list(s.loop.connections), {})
+    except BuildError as err:
+        log(f"  n. skipped: {err}")
     rows = {}
     runs = (("a_floor", "a. FMI floor (no-op FMUs)", lambda: floor.run(stop, step)),
             ("b_direct", "b. direct Python loop (no FMI)",
@@ -83,7 +94,11 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
             ("c3_cosim_fmi3", "c3. the same, FMI 3.0 FMUs",
              lambda: cosim3.run(stop, step).merged()),
             ("d_scipy", "d. monolithic scipy reference",
-             lambda: reference.continuous(s, "adaptive", stop, step, fmus)))
+             lambda: reference.continuous(s, "adaptive", stop, step, fmus)),
+            *((("n_native", "n. as c, native (C) FMUs",
+                lambda: native.run(stop, step).merged()),
+               ("nf_native_floor", "nf. native FMI floor (no-op C FMUs)",
+                lambda: native_floor.run(stop, step))) if native else ()))
     best = {key: math.inf for key, _, _ in runs}
     outs = {}
     for i in range(repeat):                 # interleaved, so slow drifts hit every row alike
@@ -114,8 +129,9 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
         rows["e_" + name] = row
     c, b = rows["c_cosim"].pop("_out"), rows["b_direct"].pop("_out")
     c3 = rows["c3_cosim_fmi3"].pop("_out")
-    for key in ("a_floor", "d_scipy"):
-        rows[key].pop("_out")
+    cn = rows["n_native"].pop("_out") if native else None
+    for key in ("a_floor", "d_scipy", "nf_native_floor"):
+        rows.get(key, {}).pop("_out", None)
     diff = {f: float(np.max(np.abs(c[f] - b[f])) / max(1.0, float(np.max(np.abs(b[f])))))
             for f in ("q1", "q2", "p1", "p2", "theta_hat", "u")}
     result = {
@@ -126,6 +142,13 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
         "ratio_c3_over_c": rows["c3_cosim_fmi3"]["seconds"] / rows["c_cosim"]["seconds"],
         "fmi3_vs_fmi2_max_abs_difference": max(float(np.max(np.abs(c3[f] - c[f])))
                                                for f in c.dtype.names),
+        "ratio_c_over_n": (rows["c_cosim"]["seconds"] / rows["n_native"]["seconds"]
+                           if native else None),
+        "ratio_n_over_nf": (rows["n_native"]["seconds"] / rows["nf_native_floor"]["seconds"]
+                            if native else None),
+        "native_vs_python_max_relative_difference": max(
+            float(np.max(np.abs(cn[f] - c[f])) / max(1.0, float(np.max(np.abs(c[f])))))
+            for f in c.dtype.names if f != "time") if native else None,
         "cosim_vs_direct_max_relative_difference": max(diff.values()),
         "cosim_vs_direct_by_signal": diff,
     }
@@ -133,6 +156,10 @@ def run_benchmark(fmu_dir="dist/fmu", stop=60.0, step=1e-3, repeat=5, log=print,
         f"max |c - b| / max(1, |b|) = {result['cosim_vs_direct_max_relative_difference']:.1e}")
     log(f"  c3/c = {result['ratio_c3_over_c']:.2f}   max |c3 - c| = "
         f"{result['fmi3_vs_fmi2_max_abs_difference']:.1e}")
+    if native:
+        log(f"  c/n = {result['ratio_c_over_n']:.2f} (goal >= 5)   n/nf = "
+            f"{result['ratio_n_over_nf']:.2f} (goal <= 1.5)   max |n - c| / max(1, |c|) = "
+            f"{result['native_vs_python_max_relative_difference']:.1e}")
     return result
 
 

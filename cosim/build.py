@@ -118,7 +118,16 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2, loop=None,
     return built
 
 
-def _build_native(out_dir, names, loop):
+def build_native_floor(out_dir, loop=None):
+    """The loop's native no-op FMUs (same interfaces, nothing computed); ``{component:
+    path}``."""
+    loop = _loop(loop)
+    return {comp: path for comp, path in zip(
+        loop.components, _build_native(out_dir, list(loop.components.values()), loop,
+                                       noop=True).values())}
+
+
+def _build_native(out_dir, names, loop, noop=False):
     from .native import NativeBuildError, build_native_fmu, sources
 
     out_dir = Path(out_dir)
@@ -130,7 +139,8 @@ def _build_native(out_dir, names, loop):
             tmp = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{name}.python"))
             try:
                 python = build_fmus(tmp, [name], loop=loop)[name]
-                built[name] = build_native_fmu(python, loop, name, out_dir / f"{name}.fmu")
+                built[name] = build_native_fmu(python, loop, name, out_dir / f"{name}.fmu",
+                                               noop)
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
     except NativeBuildError as err:

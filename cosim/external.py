@@ -176,15 +176,17 @@ def libpython():
     return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
 
 
-def run_ecos_cli(ssp_path, stop, step, parameter_set=None, workdir=None, loop=None):
+def run_ecos_cli(ssp_path, stop, step, parameter_set=None, workdir=None, loop=None,
+                 preload=True):
     """Simulate an .ssp with the standalone ``ecos`` binary (a host that is not Python).
 
     ``parameter_set`` names the SSV parameter set ecos applies (``--parameterSet``); None
     passes no such argument, so ecos applies none and the FMUs start from the start values
     of their model descriptions (which our export sets to the scenario's). ecos writes its
     CSV into ``workdir`` (default: a temporary directory, removed afterwards). libpython is
-    preloaded so the pythonfmu FMUs find an interpreter. Returns the structured array read
-    from the CSV ecos writes (six decimals).
+    preloaded so the pythonfmu FMUs find an interpreter (``preload=False``: nothing is, as
+    for the native FMUs). Returns the structured array read from the CSV ecos writes (six
+    decimals).
     """
     import os
     import subprocess
@@ -193,8 +195,11 @@ def run_ecos_cli(ssp_path, stop, step, parameter_set=None, workdir=None, loop=No
 
     if workdir is None:
         with tempfile.TemporaryDirectory(prefix="idapbc-ecos-") as tmp:
-            return run_ecos_cli(ssp_path, stop, step, parameter_set, tmp, loop)
-    env = dict(os.environ, LD_PRELOAD=libpython())
+            return run_ecos_cli(ssp_path, stop, step, parameter_set, tmp, loop, preload)
+    env = dict(os.environ)
+    env.pop("LD_PRELOAD", None)
+    if preload:
+        env["LD_PRELOAD"] = libpython()
     cmd = [str(ecos_binary()), "simulate", "--path", str(ssp_path), "--stepSize", repr(step),
            "--stopTime", repr(stop), "--noParallel", "-l", "warn"]
     if parameter_set is not None:
@@ -227,3 +232,74 @@ def isolated(fn, *args, **kwargs):
 
     with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
         return pool.submit(fn, *args, **kwargs).result()
+
+
+def container_fmu(scenario, run, fmus, out, step=None):
+    """The closed loop of ``scenario`` (``run``) as one fmpy container FMU at ``out``: its
+    components (the FMUs ``fmus``, e.g. the native pair, which need no Python in the host),
+    their connections, the recorded signals as outputs (``plant.q1``, ...) and the run's
+    parameter values as the container's parameters (start values). The container's own
+    binary (fmpy's, C) steps the components at ``step`` (default: the scenario's) in the
+    order of the loop's connections (Gauss-Seidel). Returns ``out``."""
+    import tempfile
+    import uuid
+
+    import attrs
+    import fmpy
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component, Configuration, Connection
+    from fmpy.model_description import (CoSimulation, DefaultExperiment, ModelDescription,
+                                        ModelVariable, Unknown)
+
+    from pathlib import Path
+
+    loop = scenario.loop
+    step = scenario.step if step is None else step
+    comps = {name: Component(name=name, filename=Path(fmus[model]),
+                             modelDescription=fmpy.read_model_description(str(fmus[model])))
+             for name, model in loop.components.items()}
+    var = {name: {v.name: v for v in c.modelDescription.modelVariables}
+           for name, c in comps.items()}
+    as_f64 = lambda v: attrs.evolve(v, type="Float64")    # noqa: E731  (fmpy 0.3.32 writes
+    connections = []                                      # the FMI 2.0 type name otherwise)
+    for src, dst in loop.connections:
+        (sc, sv), (dc, dv) = src.split(".", 1), dst.split(".", 1)
+        connections.append(Connection(startElement=comps[sc], startConnectors=[
+            as_f64(var[sc][sv])], endElement=comps[dc], endConnectors=[as_f64(var[dc][dv])]))
+    # the container's value reference 0 is its time (its binary maps variable k to k + 1)
+    variables = [ModelVariable(name="time", valueReference=0, type="Real",
+                               causality="independent", variability="continuous")]
+    mapping = {}
+    for comp, name in loop.recorded():
+        v = ModelVariable(name=f"{comp}.{name}", valueReference=len(variables), type="Real",
+                          causality="output", variability="continuous")
+        variables.append(v)
+        mapping[v] = [(comps[comp], var[comp][name])]
+    n_out = len(variables) - 1
+    values = loop.parameters(scenario, run, fmus)
+    for comp, params in values.items():
+        for name, value in params.items():
+            inner = var[comp][name]
+            text = ("true" if value else "false") if inner.type == "Boolean" else repr(value)
+            v = ModelVariable(name=f"{comp}.{name}", valueReference=len(variables),
+                              type=inner.type, causality="parameter", variability="fixed",
+                              initial="exact", start=text)
+            variables.append(v)
+            mapping[v] = [(comps[comp], inner)]
+    md = ModelDescription(
+        fmiVersion="2.0", modelName=f"{loop.system}_{scenario.name}",
+        instantiationToken="{" + str(uuid.uuid4()) + "}",
+        coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=step,
+                                  canHandleVariableCommunicationStepSize=True),
+        defaultExperiment=DefaultExperiment(startTime="0", stopTime=repr(scenario.stop),
+                                            stepSize=repr(step)),
+        modelVariables=variables,
+        outputs=[Unknown(index=i + 2, variable=v) for i, v in enumerate(variables[1:1 + n_out])])
+    config = Configuration(parallelDoStep=False, modelDescription=md,
+                           components=list(comps.values()), connections=connections,
+                           variableMappings=mapping)
+    out = Path(out).resolve()
+    with tempfile.TemporaryDirectory(dir=out.parent, prefix=".container-") as tmp:
+        (Path(tmp) / "fmu").mkdir()                     # fmpy renames the zip from here
+        create_container_fmu(config, Path(tmp) / "fmu", out)
+    return out

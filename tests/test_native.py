@@ -368,3 +368,94 @@ def test_state_rollback_and_serialization_reproduce_a_run_bit_for_bit(native_fmu
     finally:
         release(plant)
         release(ctrl)
+
+
+# -- hosts without Python -----------------------------------------------------------------------
+from cosim import external, ssp                                           # noqa: E402
+
+STOP, STEP = 2.0, 1e-3
+STATES = ("q1", "q2", "theta_hat")
+
+
+@pytest.fixture(scope="module")
+def jacobi_native(native_fmus):
+    """sim2 adaptive in our master, Jacobi order (the engines' order), native pair."""
+    return simulate(scenarios.load("sim2"), "adaptive", native_fmus, stop=STOP,
+                    order="jacobi")[0]
+
+
+def _scale(x):
+    return max(1.0, float(np.max(np.abs(x))))
+
+
+@pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
+@pytest.mark.parametrize("parameter_set", ["sim2", None])
+def test_ecos_binary_runs_the_native_ssp_with_nothing_preloaded(native_fmus, jacobi_native,
+                                                                tmp_path, parameter_set):
+    """The ecos command line (a C++ host, no interpreter, LD_PRELOAD unset) runs the native
+    package, with its parameter set and without one, and gives our master's Jacobi run to
+    the six decimals of its CSV. Without a parameter set the native FMUs start from the
+    start values compiled into them (the nominal plant) unless ecos applies the .ssv, so
+    that run is sim2 only with the set; without it, the nominal closed loop."""
+    package = ssp.export_ssp(scenarios.load("sim2"), tmp_path / "sim2.ssp", native_fmus)
+    ec = external.run_ecos_cli(package, STOP, STEP, parameter_set, tmp_path, preload=False)
+    n = len(ec)
+    assert n >= 1999
+    if parameter_set:
+        for name in STATES:
+            assert np.max(np.abs(ec[name] - jacobi_native[name][:n])) <= 5.1e-7, name
+    else:
+        nominal = simulate(scenarios.load("sim1"), "standard", native_fmus, stop=STOP,
+                           order="jacobi")[0]
+        assert np.max(np.abs(ec["q1"] - nominal["q1"][:n])) <= 5.1e-7
+
+
+@pytest.mark.skipif(not external.available("libcosim"), reason="libcosimpy not installed")
+def test_libcosim_runs_the_native_pair(native_fmus, jacobi_native):
+    lc = external.isolated(external.run_libcosim, native_fmus, scenarios.load("sim2"),
+                           "adaptive", STOP, STEP)
+    jac = jacobi_native[1:]
+    for name in STATES + ("u",):
+        assert np.max(np.abs(lc[name] - jac[name])) < 1e-12 * _scale(jac[name]), name
+
+
+@pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
+def test_ecospy_runs_the_native_pair(native_fmus, jacobi_native):
+    ec = external.isolated(external.run_ecos, native_fmus, scenarios.load("sim2"), "adaptive",
+                           STOP, STEP)
+    for name in STATES:
+        assert np.max(np.abs(ec[name] - jacobi_native[name])) < 1e-12 * _scale(
+            jacobi_native[name]), name
+
+
+def test_fmpy_simulate_fmu_runs_each_native_fmu(native_fmus):
+    """fmpy's own simulate_fmu on each native FMU alone (inputs held at their start values):
+    the plant falls from q1 = 0.2 as the uncontrolled pendulum does in our master, and the
+    controller's u is the law at the zero state."""
+    from fmpy import simulate_fmu
+
+    res = simulate_fmu(str(native_fmus["IWIPPlant"]), stop_time=1.0, output_interval=1e-3)
+    ref = simulate(scenarios.load("sim1"), "standard", native_fmus, stop=1.0)[0]
+    assert res["q1"][0] == pytest.approx(0.2) and res["q1"][-1] > 0.3
+    free = CoSimulation({"plant": native_fmus["IWIPPlant"]}, [], {}).run(1.0, 1e-3).merged()
+    np.testing.assert_allclose(res["q1"], free["q1"][:len(res)], rtol=1e-12)
+    assert not np.allclose(free["q1"], ref["q1"])         # the controller matters
+    ctrl = simulate_fmu(str(native_fmus["AdaptiveIDAPBC"]), stop_time=0.01,
+                        output_interval=1e-3)
+    assert np.all(ctrl["u"] == 0.0)                         # u_ida(0) = 0
+
+
+def test_fmpy_container_fmu_runs_the_native_pair(native_fmus, tmp_path):
+    """The closed loop as one fmpy container FMU (fmpy's C container binary stepping the
+    two native FMUs, parameters of sim2's adaptive run as its start values), simulated by
+    fmpy.simulate_fmu: it gives our Gauss-Seidel master's run of the same pair (measured:
+    equal to the last bit on q1, q2, u, theta_hat over 2 s)."""
+    from fmpy import simulate_fmu
+
+    s = scenarios.load("sim2")
+    path = external.container_fmu(s, "adaptive", native_fmus, tmp_path / "sim2.fmu")
+    res = simulate_fmu(str(path), stop_time=STOP, output_interval=STEP, step_size=STEP)
+    ours = simulate(s, "adaptive", native_fmus, stop=STOP)[0]
+    for name in ("q1", "q2", "u", "theta_hat"):
+        comp = "controller" if name in ("u", "theta_hat") else "plant"
+        np.testing.assert_allclose(res[f"{comp}.{name}"], ours[name], rtol=1e-12, atol=1e-15)

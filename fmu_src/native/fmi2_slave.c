@@ -13,7 +13,9 @@
 #include "model.c"
 #include "variables.c"
 #include "slave_common.h"
-#if MODEL_KIND_PLANT
+#if defined(MODEL_NOOP)
+#include "noop_logic.h"
+#elif MODEL_KIND_PLANT
 #include "plant_logic.h"
 #else
 #include "controller_logic.h"
