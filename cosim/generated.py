@@ -102,10 +102,10 @@ def generate(description, out_dir=None):
 
 
 def _module(path):
-    """The generated module at ``path``, executed (it needs nothing but math)."""
-    from controller import codegen
-
-    namespace = codegen.compile_source(Path(path).read_text(), str(path))
+    """The generated module at ``path``, executed (it needs nothing but math; no sympy is
+    imported here, so that running a generated system costs no designer)."""
+    namespace = {"__name__": "controller.codegen.generated"}
+    exec(compile(Path(path).read_text(), str(path), "exec"), namespace)
     return type("Generated", (), namespace)
 
 

@@ -18,7 +18,12 @@ def fmus3(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def native_fmus(tmp_path_factory):
-    """The same two FMUs as native (C) FMI 2.0 FMUs (cosim.native; CMake and a C compiler)."""
+    """The same two FMUs as native (C) FMI 2.0 FMUs (cosim.native; CMake and a C compiler,
+    which .ci/run installs: without a compiler these tests are skipped, saying so)."""
+    import shutil
+
+    if not any(shutil.which(cc) for cc in ("cc", "gcc", "clang")):
+        pytest.skip("no C compiler for the native FMUs (Debian: apt-get install gcc)")
     return build_fmus(tmp_path_factory.mktemp("native"), runtime="native")
 
 

@@ -162,3 +162,16 @@ def test_energy_budget_and_stalled_estimate_equal_the_hand_derivation():
         np.testing.assert_allclose(b["well"], -2 * d.a, rtol=1e-12)
         if s.loop.values(s, "adaptive")["controller"]["phi"] == 3:
             np.testing.assert_allclose(stalled_estimate(s), -d.Kp / (d.N1 * d.N3), rtol=1e-9)
+
+
+def test_running_the_iwip_imports_no_sympy():
+    """The IWIP's FMUs and loop come from the committed generated modules: loading the loop
+    and a scenario imports no sympy (it cost `idapbc run` 0.5 s per process when a helper
+    of the designer was imported to execute the modules)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from cosim import cli, runner, scenarios, iwip; "
+            "s = scenarios.load('sim2'); s.loop.model; "
+            "sys.exit(1 if 'sympy' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -459,3 +459,20 @@ def test_fmpy_container_fmu_runs_the_native_pair(native_fmus, tmp_path):
     for name in ("q1", "q2", "u", "theta_hat"):
         comp = "controller" if name in ("u", "theta_hat") else "plant"
         np.testing.assert_allclose(res[f"{comp}.{name}"], ours[name], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["flexible_joint_friction", "reaction_wheel_disturbance"])
+def test_described_systems_native_fmus_equal_their_pythonfmu_fmus(native_fmus, tmp_path, name):
+    """The other systems' FMUs built both ways (`idapbc build --system NAME --runtime
+    native`): their closed loops agree to 1e-12 over 2 s, both runs."""
+    from cosim.build import build_fmus
+
+    s = scenarios.load(name)
+    py = build_fmus(tmp_path / "py", loop=s.loop)
+    nat = build_fmus(tmp_path / "nat", loop=s.loop, runtime="native")
+    for run in s.runs:
+        a, ra = simulate(s, run, py, stop=2.0)
+        b, rb = simulate(s, run, nat, stop=2.0)
+        assert ra.status == rb.status == "ok"
+        assert max(float(np.max(np.abs(a[k] - b[k])) / max(1.0, float(np.max(np.abs(a[k])))))
+                   for k in ("u", "theta_hat", "Hd", "yd")) < 1e-12
