@@ -27,14 +27,14 @@ SRC = Path(fmu_src.__file__).resolve().parent
 #: Where ``idapbc build`` writes the FMUs of each FMI version.
 DEFAULT_DIRS = {2: Path("dist") / "fmu", 3: Path("dist") / "fmu3"}
 DEFAULT_DIR = DEFAULT_DIRS[2]
-#: Where ``idapbc build --runtime native`` writes the native FMUs (FMI 2.0).
-NATIVE_DIR = Path("dist") / "native"
+#: Where ``idapbc build --runtime native`` writes the native FMUs of each FMI version.
+NATIVE_DIRS = {2: Path("dist") / "native", 3: Path("dist") / "native3"}
 RUNTIMES = ("python", "native")
 
 
 def default_dir(fmi=2, runtime="python"):
     """The build directory of FMI version ``fmi`` and ``runtime`` (python or native)."""
-    return NATIVE_DIR if runtime == "native" else DEFAULT_DIRS[fmi]
+    return (NATIVE_DIRS if runtime == "native" else DEFAULT_DIRS)[fmi]
 #: The FMI binding and the version-neutral slave logic every FMU of that version carries.
 _BINDING = {2: [SRC / "fmu_common.py", SRC / "fmu_fmi2.py"],
             3: [SRC / "fmu_common.py", SRC / "fmu_fmi3.py"]}
@@ -56,8 +56,6 @@ def _check_version(fmi, runtime="python"):
         raise BuildError(f"FMI version {fmi!r} is not built here (use 2 or 3)")
     if runtime not in RUNTIMES:
         raise BuildError(f"runtime {runtime!r} is not built here (use python or native)")
-    if runtime == "native" and fmi != 2:
-        raise BuildError("native FMUs are FMI 2.0 only so far (use --fmi 2)")
 
 
 def project_files(name=None, fmi=2, loop=None):
@@ -95,7 +93,7 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2, loop=None,
     _check_version(fmi, runtime)
     loop = _loop(loop)
     if runtime == "native":
-        return _build_native(out_dir, names, loop)
+        return _build_native(out_dir, names, loop, fmi=fmi)
     scripts = scripts or loop.scripts[fmi]
     builder = _builder(fmi)
     out_dir = Path(out_dir)
@@ -127,20 +125,20 @@ def build_native_floor(out_dir, loop=None):
                                        noop=True).values())}
 
 
-def _build_native(out_dir, names, loop, noop=False):
+def _build_native(out_dir, names, loop, noop=False, fmi=2):
     from .native import NativeBuildError, build_native_fmu, sources
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     built = {}
     try:
-        for name in names or loop.scripts[2]:
-            sources(loop, name)
+        for name in names or loop.scripts[fmi]:
+            sources(loop, name, fmi)
             tmp = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{name}.python"))
             try:
-                python = build_fmus(tmp, [name], loop=loop)[name]
+                python = build_fmus(tmp, [name], loop=loop, fmi=fmi)[name]
                 built[name] = build_native_fmu(python, loop, name, out_dir / f"{name}.fmu",
-                                               noop)
+                                               noop, fmi)
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
     except NativeBuildError as err:
@@ -178,7 +176,7 @@ def stale_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None, runtime="python"):
         if runtime == "native":
             from .native import sources as native_sources
 
-            sources += native_sources(loop, name)
+            sources += native_sources(loop, name, fmi)
         newer = [s for s in sources if s.stat().st_mtime > path.stat().st_mtime]
         if newer:
             stale[name] = f"older than {newer[0].name}"

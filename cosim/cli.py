@@ -202,7 +202,7 @@ def parser():
     b.add_argument("--out", help="output directory (dist/fmu, dist/fmu3 for --fmi 3, "
                    "dist/native for --runtime native)")
     b.add_argument("--runtime", choices=RUNTIMES, default="python",
-                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   help="python (pythonfmu, default) or native (C; needs CMake and a "
                    "C compiler)")
     b.set_defaults(func=_cmd_build)
     de = sub.add_parser("design", help="derive the IDA-PBC design of a system description")
@@ -233,7 +233,7 @@ def parser():
                    help="co-simulate the FMI 2.0 (default) or FMI 3.0 FMUs")
     r.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu, dist/fmu3 for --fmi 3)")
     r.add_argument("--runtime", choices=RUNTIMES, default="python",
-                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   help="python (pythonfmu, default) or native (C; needs CMake and a "
                    "C compiler)")
     r.set_defaults(func=_cmd_run)
     rep = sub.add_parser("report", help="run every scenario and write the reproduction report")
@@ -258,7 +258,7 @@ def parser():
     sw.add_argument("--out", help="output directory (results/sweeps/NAME)")
     sw.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu; dist/native)")
     sw.add_argument("--runtime", choices=RUNTIMES, default="python",
-                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   help="python (pythonfmu, default) or native (C; needs CMake and a "
                    "C compiler)")
     sw.set_defaults(func=_cmd_sweep)
     ex = sub.add_parser("export-ssp", help="the closed loop of a scenario as an SSP 1.0 package")
@@ -270,7 +270,7 @@ def parser():
                     help="pack the FMI 2.0 (default) or FMI 3.0 FMUs")
     ex.add_argument("--fmu-dir", help="where FMUs are built (dist/fmu, dist/fmu3 for --fmi 3)")
     ex.add_argument("--runtime", choices=RUNTIMES, default="python",
-                   help="python (pythonfmu, default) or native (C, FMI 2.0; needs CMake and a "
+                   help="python (pythonfmu, default) or native (C; needs CMake and a "
                    "C compiler)")
     ex.set_defaults(func=_cmd_export_ssp)
     return p

@@ -3,11 +3,11 @@
 A native FMU has the pythonfmu FMU's interface exactly: its ``modelDescription.xml`` is the
 pythonfmu FMU's (same names, value references, units, descriptions, start values, output
 dependencies, default experiment), with the C sources listed and a new GUID. The sources
-under ``sources/`` are the hand-written wrapper (``fmu_src/native/``: FMI 2.0 functions,
-statuses, logging, FMU state, the plant's and the controller's behaviour), the generated
+under ``sources/`` are the hand-written wrapper (``fmu_src/native/``: the FMI 2.0 or 3.0
+functions, statuses, logging, FMU state, the plant's and the controller's behaviour), the generated
 model (``<Model>_model.c``, from the same symbolic design as the Python runtime: see
 :mod:`controller.ccodegen`), ``variables.c`` (written here from the model description:
-each value reference's type, causality, start value and role) and the FMI 2.0 headers.
+each value reference's type, causality, start value and role) and the FMI headers.
 ``sources/buildDescription.xml`` lists them for tools that compile source FMUs; the binary
 for this platform is compiled with :func:`fmpy.build.build_platform_binary` (CMake and a C
 compiler). The binary needs only the C library and libm: no Python.
@@ -23,9 +23,11 @@ import fmu_src
 
 NATIVE_SRC = Path(fmu_src.__file__).resolve().parent / "native"
 #: The hand-written C every native FMU carries.
-WRAPPER = ("fmi2_slave.c", "slave_common.h", "plant_logic.h", "controller_logic.h",
-           "noop_logic.h")
-HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+WRAPPER = ("slave_common.h", "plant_logic.h", "controller_logic.h", "noop_logic.h")
+#: The FMI binding (the one file to compile) and the standard's headers, per FMI version.
+BINDING = {2: "fmi2_slave.c", 3: "fmi3_slave.c"}
+HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+           3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 TOOL = "adaptive-idapbc native (C generated from the system description)"
 
 
@@ -33,13 +35,14 @@ class NativeBuildError(RuntimeError):
     """A native FMU cannot be built here; the message says what is missing."""
 
 
-def sources(loop, model):
+def sources(loop, model, fmi=2):
     """The files a native FMU of ``model`` is compiled from (for staleness checks)."""
     if model not in loop.native_models:
         raise NativeBuildError(f"closed loop {loop.name!r} has no generated C model of "
                                f"{model} (regenerate it: idapbc generate SYSTEM)")
     files = loop.native_models[model]
-    return [files["c"], files["module"], *(NATIVE_SRC / f for f in WRAPPER)]
+    return [files["c"], files["module"], NATIVE_SRC / BINDING[fmi],
+            *(NATIVE_SRC / f for f in WRAPPER)]
 
 
 def _roles(md, module):
@@ -55,7 +58,9 @@ def _roles(md, module):
     roles = {}
     for v in md.modelVariables:
         n = v.name
-        if v.causality == "output":
+        if v.causality == "independent":
+            roles[n] = ("time", 0)
+        elif v.causality == "output":
             roles[n] = ("output", outputs.index(n))
         elif v.causality == "input":
             roles[n] = ("input", inputs.index(n))
@@ -100,7 +105,8 @@ def variables_c(md, module, guid, noop=False):
              "static const char VAR_TYPE[] = {" + ", ".join(
                  f"'{types[v.type]}'" for v in by_vr) + "};",
              "static const char VAR_CAUSALITY[] = {" + ", ".join(
-                 "'" + {"parameter": "p", "input": "i", "output": "o"}.get(v.causality, "l")
+                 "'" + {"parameter": "p", "input": "i", "output": "o",
+                        "independent": "t"}.get(v.causality, "l")
                  + "'" for v in by_vr) + "};",
              "static const double VAR_START[] = {" + ", ".join(start(v) for v in by_vr)
              + "};",
@@ -116,40 +122,43 @@ def variables_c(md, module, guid, noop=False):
 
 
 def model_description(text, guid, model):
-    """The pythonfmu FMU's ``modelDescription.xml`` for the native FMU: new GUID and
-    generation tool, the C source listed (FMI 2.0 SourceFiles); nothing else changes."""
+    """The pythonfmu FMU's ``modelDescription.xml`` for the native FMU: new GUID (FMI 3.0:
+    instantiation token) and generation tool, the C source listed (FMI 2.0: SourceFiles;
+    FMI 3.0 lists it in buildDescription.xml only); nothing else changes."""
     root = ET.fromstring(text)
-    root.set("guid", guid)
+    fmi = 3 if root.get("fmiVersion", "").startswith("3") else 2
+    root.set("instantiationToken" if fmi == 3 else "guid", guid)
     root.set("generationTool", TOOL)
     cs = root.find("CoSimulation")
     cs.set("needsExecutionTool", "false")
-    for old in cs.findall("SourceFiles"):
-        cs.remove(old)
-    files = ET.SubElement(cs, "SourceFiles")
-    ET.SubElement(files, "File", name="fmi2_slave.c")
+    if fmi == 2:
+        for old in cs.findall("SourceFiles"):
+            cs.remove(old)
+        files = ET.SubElement(cs, "SourceFiles")
+        ET.SubElement(files, "File", name=BINDING[2])
     ET.indent(root, space="\t")
     return ('<?xml version="1.0" encoding="UTF-8"?>\n'
             + ET.tostring(root, encoding="unicode") + "\n")
 
 
-def build_description(model):
+def build_description(model, fmi=2):
     """``sources/buildDescription.xml`` (the FMI 3.0 build description, which FMI 2.0 tools
     that compile source FMUs read too)."""
     return ('<?xml version="1.0" encoding="UTF-8"?>\n'
             '<fmiBuildDescription fmiVersion="3.0">\n'
             f'\t<BuildConfiguration modelIdentifier="{model}">\n'
             '\t\t<SourceFileSet language="C99">\n'
-            '\t\t\t<SourceFile name="fmi2_slave.c"/>\n'
+            f'\t\t\t<SourceFile name="{BINDING[fmi]}"/>\n'
             '\t\t</SourceFileSet>\n'
             '\t</BuildConfiguration>\n'
             '</fmiBuildDescription>\n')
 
 
-def _headers():
+def _headers(fmi):
     import fmpy
 
     folder = Path(fmpy.__file__).resolve().parent / "c-code"
-    return [folder / h for h in HEADERS]
+    return [folder / h for h in HEADERS[fmi]]
 
 
 def _compile(unzip, build_dir, model):
@@ -175,9 +184,10 @@ def _compile(unzip, build_dir, model):
                                    "Debian: apt-get install gcc)")
 
 
-def build_native_fmu(python_fmu, loop, model, out_path, noop=False):
+def build_native_fmu(python_fmu, loop, model, out_path, noop=False, fmi=2):
     """Compile the native twin of ``python_fmu`` (the pythonfmu FMU of ``model`` in
-    ``loop``) into ``out_path`` (``noop``: the same interface doing nothing)."""
+    ``loop``, FMI version ``fmi``) into ``out_path`` (``noop``: the same interface doing
+    nothing)."""
     from fmpy import read_model_description
 
     from .generated import _module
@@ -195,14 +205,14 @@ def build_native_fmu(python_fmu, loop, model, out_path, noop=False):
         src = unzip / "sources"
         src.mkdir(parents=True)
         (unzip / "modelDescription.xml").write_text(model_description(text, guid, model))
-        for f in WRAPPER:
+        for f in (BINDING[fmi], *WRAPPER):
             shutil.copy(NATIVE_SRC / f, src / f)
-        for h in _headers():
+        for h in _headers(fmi):
             shutil.copy(h, src / h.name)
-        c_model, module_path = sources(loop, model)[:2]
+        c_model, module_path = sources(loop, model, fmi)[:2]
         shutil.copy(c_model, src / "model.c")
         (src / "variables.c").write_text(variables_c(md, _module(module_path), guid, noop))
-        (src / "buildDescription.xml").write_text(build_description(model))
+        (src / "buildDescription.xml").write_text(build_description(model, fmi))
         _compile(unzip, Path(tmp) / "build", model)
         partial = out_path.with_name(f".{out_path.name}.part")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:

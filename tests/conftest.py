@@ -27,6 +27,20 @@ def native_fmus(tmp_path_factory):
     return build_fmus(tmp_path_factory.mktemp("native"), runtime="native")
 
 
+@pytest.fixture(scope="session")
+def native_fmus3(tmp_path_factory, native_fmus):
+    """The native pair as FMI 3.0 FMUs (after the FMI 2.0 pair: skipped alike)."""
+    return build_fmus(tmp_path_factory.mktemp("native3"), fmi=3, runtime="native")
+
+
+@pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
+def native_pairs(request):
+    """``(pythonfmu pair, native pair)`` of FMI 2.0, then of FMI 3.0."""
+    if request.param == 2:
+        return request.getfixturevalue("fmus"), request.getfixturevalue("native_fmus")
+    return request.getfixturevalue("fmus3"), request.getfixturevalue("native_fmus3")
+
+
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
 def any_fmus(request):
     """The FMI 2.0 pair, then the FMI 3.0 pair: for tests that must hold for both."""

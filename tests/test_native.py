@@ -57,16 +57,23 @@ def test_native_loops_equal_the_pythonfmu_loop(fmus, native_fmus, name, pairing)
     assert _compare(name, fmus, native_fmus, pairing, stop=2.0) < 1e-12
 
 
+@pytest.mark.parametrize("name", THESIS)
+def test_native_fmi3_loops_equal_the_pythonfmu3_loop(fmus3, native_fmus3, name):
+    """FMI 3.0: the native pair against the pythonfmu3 pair, first 2 s, both runs."""
+    assert _compare(name, fmus3, native_fmus3, "native/native", stop=2.0) < 1e-12
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", THESIS)
 def test_native_loops_equal_the_pythonfmu_loop_over_the_full_horizon(fmus, native_fmus, name):
     assert _compare(name, fmus, native_fmus, "native/native") < 1e-12
 
 
-def test_same_interface_as_the_pythonfmu_fmus(fmus, native_fmus):
+def test_same_interface_as_the_pythonfmu_fmus(native_pairs):
     """Names, value references, types, causalities, variabilities, units, descriptions,
     start values, output dependencies, default experiment: equal; the CoSimulation flags
-    declare FMU state and serialization."""
+    declare FMU state and serialization (FMI 2.0 and FMI 3.0)."""
+    fmus, native_fmus = native_pairs
     for model in fmus:
         a, b = (read_model_description(str(p)) for p in (fmus[model], native_fmus[model]))
         key = lambda v: (v.name, v.valueReference, v.type, v.causality, v.variability,  # noqa
@@ -78,20 +85,24 @@ def test_same_interface_as_the_pythonfmu_fmus(fmus, native_fmus):
             (b.defaultExperiment.stopTime, b.defaultExperiment.stepSize)
         assert b.coSimulation.canGetAndSetFMUstate and b.coSimulation.canSerializeFMUstate
         assert not b.coSimulation.needsExecutionTool
-        assert b.guid != a.guid and "native" in b.generationTool
+        token = (lambda md: md.guid or md.instantiationToken)
+        assert token(b) != token(a) and "native" in b.generationTool
 
 
-def test_native_fmus_validate_carry_sources_and_need_no_python(native_fmus, tmp_path):
+def test_native_fmus_validate_carry_sources_and_need_no_python(native_pairs, tmp_path):
+    native_fmus = native_pairs[1]
+    fmi = 3 if read_model_description(str(native_fmus["IWIPPlant"])).fmiVersion == "3.0" else 2
     for model, path in native_fmus.items():
         assert validate_fmu(str(path)) == [], model
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
             z.extractall(tmp_path / model)
-        for f in ("sources/fmi2_slave.c", "sources/model.c", "sources/variables.c",
-                  "sources/buildDescription.xml", "sources/fmi2Functions.h"):
+        for f in (f"sources/fmi{fmi}_slave.c", "sources/model.c", "sources/variables.c",
+                  "sources/buildDescription.xml", f"sources/fmi{fmi}Functions.h"):
             assert f in names, f
         assert not any(n.startswith("resources/") for n in names)     # no Python inside
-        so = tmp_path / model / "binaries" / "linux64" / f"{model}.so"
+        folder = "linux64" if fmi == 2 else "x86_64-linux"
+        so = tmp_path / model / "binaries" / folder / f"{model}.so"
         ldd = subprocess.run(["ldd", "-r", str(so)], capture_output=True, text=True)
         assert ldd.returncode == 0 and "python" not in ldd.stdout + ldd.stderr
         assert "undefined symbol" not in ldd.stdout + ldd.stderr
@@ -146,11 +157,12 @@ REFUSALS = [
 
 
 @pytest.mark.parametrize("comp, values, words", REFUSALS)
-def test_invalid_parameters_are_refused_with_the_pythonfmu_message(fmus, native_fmus, comp,
+def test_invalid_parameters_are_refused_with_the_pythonfmu_message(native_pairs, comp,
                                                                    values, words):
-    """The native FMU returns fmi2Error from fmi2ExitInitializationMode (the pythonfmu FMU
-    logs and returns OK, as pythonfmu cannot return an error there); both log the same
-    message, which the master reports."""
+    """The native FMU returns fmi2Error (fmi3Error) from ExitInitializationMode (the
+    pythonfmu FMU logs and returns OK, as pythonfmu cannot return an error there); both log
+    the same message, which the master reports."""
+    fmus, native_fmus = native_pairs
     loop = loop_mod.get("iwip")
     messages = {}
     for runtime, pair in (("python", fmus), ("native", native_fmus)):
@@ -326,7 +338,8 @@ def test_fuzz_both_runtimes_agree_on_2000_cases(fmus, native_fmus):
 
 
 # -- FMU state --------------------------------------------------------------------------------
-def test_state_rollback_and_serialization_reproduce_a_run_bit_for_bit(native_fmus):
+def test_state_rollback_and_serialization_reproduce_a_run_bit_for_bit(native_pairs):
+    native_fmus = native_pairs[1]
     params = {"A": 0.8, "phi": 1, "K": 1.08, "adaptive": True}
     plant, pv = open_fmu(native_fmus["IWIPPlant"], "p", {k: v for k, v in params.items()
                                                           if k == "A"})
@@ -476,3 +489,16 @@ def test_described_systems_native_fmus_equal_their_pythonfmu_fmus(native_fmus, t
         assert ra.status == rb.status == "ok"
         assert max(float(np.max(np.abs(a[k] - b[k])) / max(1.0, float(np.max(np.abs(a[k])))))
                    for k in ("u", "theta_hat", "Hd", "yd")) < 1e-12
+
+
+@pytest.mark.skipif(not external.available("ecos"), reason="ecospy or Debian's libtbb12 missing")
+def test_ecos_binary_runs_the_native_fmi3_ssp_with_nothing_preloaded(native_fmus3,
+                                                                     jacobi_native, tmp_path):
+    """The FMI 3.0 native pair in an SSP package, run by the ecos command line without any
+    interpreter: our master's Jacobi run of the FMI 2.0 native pair, to the CSV's digits."""
+    package = ssp.export_ssp(scenarios.load("sim2"), tmp_path / "sim2.ssp", native_fmus3)
+    ec = external.run_ecos_cli(package, STOP, STEP, "sim2", tmp_path, preload=False)
+    n = len(ec)
+    assert n >= 1999
+    for name in STATES:
+        assert np.max(np.abs(ec[name] - jacobi_native[name][:n])) <= 5.1e-7, name

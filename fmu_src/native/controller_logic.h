@@ -133,17 +133,17 @@ static int controller_outputs(Instance *c, double *out)
 
 static int plant_outputs(Instance *c, double *out) { return controller_outputs(c, out); }
 
-static fmi2Status logic_exit_initialization(Instance *c)
+static int logic_exit_initialization(Instance *c)
 {
     char why[MSG];
     Data *d = &c->d;
     if (build_law(c, &d->model, d, why)) return refuse(c, why);
     d->built = 1;
     d->out_valid = 0;
-    return fmi2OK;
+    return ST_OK;
 }
 
-static fmi2Status logic_do_step(Instance *c, double t, double h)
+static int logic_do_step(Instance *c, double t, double h)
 {
     Data *d = &c->d;
     char m[MSG], tt[64];
@@ -168,7 +168,7 @@ static fmi2Status logic_do_step(Instance *c, double t, double h)
         if (!bad) append(m, "sum");
         append(m, " at t = "); append(m, tt); append(m, " s is not finite; step refused");
         log_error(c, m);
-        return fmi2Error;
+        return ST_ERROR;
     }
     if (d->adaptive) {
         double inc;
@@ -180,13 +180,13 @@ static fmi2Status logic_do_step(Instance *c, double t, double h)
             used_inputs(c, d->measured, m);
             append(m, "; step refused");
             log_error(c, m);
-            return fmi2Error;
+            return ST_ERROR;
         }
         d->theta_hat = next;
     }
     d->time = t + h;
     d->out_valid = 0;
-    return fmi2OK;
+    return ST_OK;
 }
 
 /* The outputs follow the inputs (direct feedthrough). */

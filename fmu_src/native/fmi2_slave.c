@@ -12,7 +12,25 @@
 #include "fmi2Functions.h"
 #include "model.c"
 #include "variables.c"
+
+typedef fmi2CallbackFunctions Host;
+typedef struct Instance Instance;
+static void host_log(Instance *c, int status, const char *category, const char *message);
 #include "slave_common.h"
+
+static void host_log(Instance *c, int status, const char *category, const char *message)
+{
+    if (!c->host.logger) return;
+    char escaped[2 * MSG];                  /* the FMI 2.0 logger takes a format string */
+    size_t j = 0;
+    for (size_t i = 0; message[i] && j < sizeof escaped - 2; i++) {
+        if (message[i] == '%') escaped[j++] = '%';
+        escaped[j++] = message[i];
+    }
+    escaped[j] = '\0';
+    c->host.logger(c->host.componentEnvironment, c->name, (fmi2Status)status, category,
+                   escaped);
+}
 #if defined(MODEL_NOOP)
 #include "noop_logic.h"
 #elif MODEL_KIND_PLANT
@@ -66,7 +84,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!functions || fmuType != fmi2CoSimulation) return NULL;
     Instance tmp;
     memset(&tmp, 0, sizeof tmp);
-    tmp.cb = *functions;
+    tmp.host = *functions;
     snprintf(tmp.name, sizeof tmp.name, "%s", instanceName ? instanceName : MODEL_NAME);
     if (!guid || strcmp(guid, MODEL_GUID) != 0) {
         log_error(&tmp, "fmi2Instantiate: the GUID does not match the model description's");

@@ -7,12 +7,12 @@ static int plant_outputs(Instance *c, double *out)
     return 0;
 }
 
-static fmi2Status logic_exit_initialization(Instance *c) { c->d.built = 1; return fmi2OK; }
+static int logic_exit_initialization(Instance *c) { c->d.built = 1; return ST_OK; }
 
-static fmi2Status logic_do_step(Instance *c, double t, double h)
+static int logic_do_step(Instance *c, double t, double h)
 {
     c->d.time = t + h;
-    return fmi2OK;
+    return ST_OK;
 }
 
 static void logic_input_changed(Instance *c) { (void)c; }

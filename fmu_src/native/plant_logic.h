@@ -40,7 +40,7 @@ static int plant_outputs(Instance *c, double *out)
     return 0;
 }
 
-static fmi2Status logic_exit_initialization(Instance *c)
+static int logic_exit_initialization(Instance *c)
 {
     Data *d = &c->d;
     char why[MSG];
@@ -66,10 +66,10 @@ static fmi2Status logic_exit_initialization(Instance *c)
     memcpy(d->x, x0, sizeof x0);
     d->built = 1;
     d->out_valid = 0;
-    return fmi2OK;
+    return ST_OK;
 }
 
-static fmi2Status logic_do_step(Instance *c, double t, double h)
+static int logic_do_step(Instance *c, double t, double h)
 {
     Data *d = &c->d;
     char m[MSG], tt[64];
@@ -91,7 +91,7 @@ static fmi2Status logic_do_step(Instance *c, double t, double h)
         py_g(t, 6, tt, sizeof tt);
         append(m, " at t = "); append(m, tt); append(m, " s is not finite; step refused");
         log_error(c, m);
-        return fmi2Error;
+        return ST_ERROR;
     }
     in[0] = t;
     memcpy(in + 1, d->x, sizeof d->x);
@@ -106,7 +106,7 @@ static fmi2Status logic_do_step(Instance *c, double t, double h)
                  "than %d RK4 substeps of at most %s s (stiff parameters)); step refused",
                  tt, hh, MODEL_MAX_SUBSTEPS, ms);
         log_error(c, m);
-        return fmi2Error;
+        return ST_ERROR;
     }
     double total = 0.0;
     for (int i = 0; i < N_X; i++) total += fabs(x[i]);
@@ -118,12 +118,12 @@ static fmi2Status logic_do_step(Instance *c, double t, double h)
         append(m, ") at t = "); append(m, tt);
         append(m, " s left the sane range sum |x_i| < 1e+08; step refused");
         log_error(c, m);
-        return fmi2Error;
+        return ST_ERROR;
     }
     memcpy(d->x, x, sizeof x);
     d->time = t + h;
     d->out_valid = 0;
-    return fmi2OK;
+    return ST_OK;
 }
 
 /* Setting an input does not change the plant's outputs (they are the state's). */

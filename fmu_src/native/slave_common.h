@@ -1,7 +1,9 @@
 /* What the native slaves share: the instance data, number formatting as Python writes
  * numbers (so that a native FMU's messages are the pythonfmu FMU's, word for word), and
  * logging. Hand-written; the equations and tables come from the generated model.c and
- * variables.c included before this file. */
+ * variables.c included before this file, and the FMI binding (fmi2_slave.c, fmi3_slave.c)
+ * defines ``Host`` (its logger) and ``host_log`` before including it. Statuses are
+ * ST_OK and ST_ERROR, numbered as fmi2Status and fmi3Status both are. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -12,6 +14,7 @@
 #define MSG 1024
 
 enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED };
+enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3 };
 
 /* Everything an FMU state holds: saved, restored and serialized as one block. */
 typedef struct {
@@ -33,12 +36,12 @@ typedef struct {
 
 #define DATA_MAGIC (0x49444150u ^ (unsigned)sizeof(Data))
 
-typedef struct {
-    fmi2CallbackFunctions cb;
+struct Instance {
+    Host host;                   /* the binding's logger */
     char name[256];
     int logging;
     Data d;
-} Instance;
+};
 
 /* repr(float) of CPython: the shortest text that reads back as the same double, written
  * in fixed notation for decimal exponents -4..15 (with ".0" when it is a whole number). */
@@ -87,18 +90,9 @@ static void append_repr(char *buf, double v)
     append(buf, t);
 }
 
-static void log_message(Instance *c, fmi2Status status, const char *message)
+static void log_message(Instance *c, int status, const char *message)
 {
-    if (!c->cb.logger) return;
-    char escaped[2 * MSG];
-    size_t j = 0;
-    for (size_t i = 0; message[i] && j < sizeof escaped - 2; i++) {
-        if (message[i] == '%') escaped[j++] = '%';
-        escaped[j++] = message[i];
-    }
-    escaped[j] = '\0';
-    c->cb.logger(c->cb.componentEnvironment, c->name, status,
-                 status == fmi2Error ? "logStatusError" : "logAll", escaped);
+    host_log(c, status, status == ST_ERROR ? "logStatusError" : "logAll", message);
 }
 
 /* Log "<model>: <text>" with status error. */
@@ -106,25 +100,25 @@ static void log_error(Instance *c, const char *text)
 {
     char m[MSG + 64];
     snprintf(m, sizeof m, "%s: %s", MODEL_NAME, text);
-    log_message(c, fmi2Error, m);
+    log_message(c, ST_ERROR, m);
 }
 
 /* Refuse the configuration: remember why, log it; every later step is refused. */
-static fmi2Status refuse(Instance *c, const char *why)
+static int refuse(Instance *c, const char *why)
 {
     c->d.refused = 1;
     snprintf(c->d.error, MSG, "%s", why);
     log_error(c, why);
-    return fmi2Error;
+    return ST_ERROR;
 }
 
 /* The step is refused because the configuration was; logs it. */
-static fmi2Status step_refused(Instance *c)
+static int step_refused(Instance *c)
 {
     char m[MSG + 32];
     snprintf(m, sizeof m, "step refused: %s", c->d.error);
     log_error(c, m);
-    return fmi2Error;
+    return ST_ERROR;
 }
 
 /* The model for the current parameter values: each finite, each keeping its rule, no
