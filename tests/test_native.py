@@ -502,3 +502,26 @@ def test_ecos_binary_runs_the_native_fmi3_ssp_with_nothing_preloaded(native_fmus
     assert n >= 1999
     for name in STATES:
         assert np.max(np.abs(ec[name] - jacobi_native[name][:n])) <= 5.1e-7, name
+
+
+def test_native_controller_in_physical_input_coordinates(fmus, native_pairs):
+    """input_coordinates = 1, the plant wired by theta1, theta2 and their rates: the native
+    pair gives the pythonfmu pair's loop in those coordinates (and the q, p loop to 1e-9)."""
+    from cosim.iwip import LOOP
+
+    py, nat = native_pairs
+    s = scenarios.load("sim2")
+    physical = [(f"plant.{v}", f"controller.{v}") for v in
+                ("theta1", "theta2", "dtheta1", "dtheta2")] + [("controller.u", "plant.u")]
+    runs = {}
+    for name, pair in (("python", py), ("native", nat)):
+        params = LOOP.parameters(s, "adaptive", fmus)
+        ctrl = dict(params["controller"], input_coordinates=1)
+        sim = CoSimulation({"plant": pair["IWIPPlant"], "controller": pair["AdaptiveIDAPBC"]},
+                           physical, {"plant": params["plant"], "controller": ctrl})
+        runs[name] = sim.run(stop=3.0, step=1e-3).merged()
+    qp = simulate(s, "adaptive", nat, stop=3.0)[0]
+    for v in ("q1", "q2", "p1", "p2", "u", "theta_hat"):
+        np.testing.assert_allclose(runs["native"][v], runs["python"][v], rtol=1e-12,
+                                   atol=1e-15)
+        np.testing.assert_allclose(runs["native"][v], qp[v], rtol=1e-9, atol=1e-12)

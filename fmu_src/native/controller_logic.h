@@ -59,9 +59,9 @@ static int build_law(Instance *c, Model *model, Data *law, char *why)
 /* The selected inputs as (q..., p...). */
 static void state_of(Instance *c, const Model *model, int measured, double *x)
 {
-    double in[2 * N_X];
+    double in[N_X];                     /* the measured angles and rates: N_X values */
     if (measured) {
-        for (int i = 0; i < 2 * N_X; i++) in[i] = c->d.rv[INPUT_VR[N_X + i]];
+        for (int i = 0; i < N_X; i++) in[i] = c->d.rv[INPUT_VR[N_X + i]];
         model_from_measured(model, in, x);
     } else {
         for (int i = 0; i < N_X; i++) x[i] = c->d.rv[INPUT_VR[i]];
@@ -84,7 +84,7 @@ static void used_inputs(Instance *c, int measured, char *buf)
 /* (u, u_ida, u_adapt, theta_hat, Hd, yd) of the law at ``time`` and the inputs. */
 static void law_outputs(Instance *c, const Model *model, const Data *law, double *out)
 {
-    double in[1 + N_X + 1], r[5];
+    double in[1 + N_X + 1], r[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
     in[0] = c->d.time;
     state_of(c, model, law->measured, in + 1);
     if (law->adaptive) {

@@ -39,29 +39,6 @@ static void host_log(Instance *c, int status, const char *category, const char *
 #include "controller_logic.h"
 #endif
 
-static int output_index(fmi2ValueReference vr)
-{
-    for (int i = 0; i < N_OUTPUTS; i++)
-        if (OUTPUT_VR[i] == vr) return i;
-    return -1;
-}
-
-static void set_starts(Instance *c)
-{
-    memset(&c->d, 0, sizeof c->d);
-    c->d.magic = DATA_MAGIC;
-    for (int i = 0; i < N_VARS; i++) c->d.rv[i] = VAR_START[i];
-    c->d.mode = MODE_INSTANTIATED;
-}
-
-static fmi2Status bad_vr(Instance *c, const char *call, fmi2ValueReference vr, const char *why)
-{
-    char m[MSG];
-    snprintf(m, sizeof m, "%s: value reference %u %s", call, (unsigned)vr, why);
-    log_error(c, m);
-    return fmi2Error;
-}
-
 /* -- common functions ------------------------------------------------------------------- */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -140,27 +117,11 @@ fmi2Status fmi2Reset(fmi2Component comp)
 }
 
 /* -- variables -------------------------------------------------------------------------- */
-static fmi2Status get_values(Instance *c, const char *call, char type,
-                             const fmi2ValueReference vr[], size_t n, double *values)
-{
-    double out[N_OUTPUTS];
-    int have_out = 0;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= N_VARS) return bad_vr(c, call, vr[i], "does not exist");
-        if (VAR_TYPE[vr[i]] != type) return bad_vr(c, call, vr[i], "is of another type");
-        int j = output_index(vr[i]);
-        if (j < 0) { values[i] = c->d.rv[vr[i]]; continue; }
-        if (!have_out) { plant_outputs(c, out); have_out = 1; }
-        values[i] = out[j];
-    }
-    return fmi2OK;
-}
-
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                        fmi2Real value[])
 {
     if (!comp) return fmi2Error;
-    return get_values(comp, "fmi2GetReal", 'R', vr, n, value);
+    return (fmi2Status)get_values(comp, "fmi2GetReal", 'R', vr, n, value);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
@@ -169,8 +130,8 @@ fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     if (!comp) return fmi2Error;
     for (size_t i = 0; i < n; i++) {
         double v;
-        fmi2Status s = get_values(comp, "fmi2GetInteger", 'I', vr + i, 1, &v);
-        if (s != fmi2OK) return s;
+        int s = get_values(comp, "fmi2GetInteger", 'I', vr + i, 1, &v);
+        if (s != ST_OK) return (fmi2Status)s;
         value[i] = (fmi2Integer)v;
     }
     return fmi2OK;
@@ -182,8 +143,8 @@ fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
     if (!comp) return fmi2Error;
     for (size_t i = 0; i < n; i++) {
         double v;
-        fmi2Status s = get_values(comp, "fmi2GetBoolean", 'B', vr + i, 1, &v);
-        if (s != fmi2OK) return s;
+        int s = get_values(comp, "fmi2GetBoolean", 'B', vr + i, 1, &v);
+        if (s != ST_OK) return (fmi2Status)s;
         value[i] = v != 0.0;
     }
     return fmi2OK;
@@ -197,46 +158,11 @@ fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size
     return n ? bad_vr(comp, "fmi2GetString", vr[0], "is not a String") : fmi2OK;
 }
 
-static fmi2Status set_value(Instance *c, const char *call, char type, fmi2ValueReference vr,
-                            double value)
-{
-    if (vr >= N_VARS) return bad_vr(c, call, vr, "does not exist");
-    if (VAR_TYPE[vr] != type) return bad_vr(c, call, vr, "is of another type");
-    if (VAR_CAUSALITY[vr] == 'o') return bad_vr(c, call, vr, "is an output");
-    if (VAR_CAUSALITY[vr] == 'p' && c->d.mode > MODE_INITIALIZATION)
-        return bad_vr(c, call, vr, "is a fixed parameter: set it before "
-                      "fmi2ExitInitializationMode");
-    c->d.rv[vr] = value;
-    if (VAR_CAUSALITY[vr] == 'i') logic_input_changed(c);
-    else c->d.out_valid = 0;
-    return fmi2OK;
-}
-
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real value[])
 {
-    Instance *c = comp;
-    if (!c) return fmi2Error;
-    int bad = 0;
-    for (size_t i = 0; i < n; i++) {
-        fmi2Status s = set_value(c, "fmi2SetReal", 'R', vr[i], value[i]);
-        if (s != fmi2OK) return s;
-        bad |= VAR_CAUSALITY[vr[i]] == 'i' && !isfinite(value[i]);
-    }
-    if (bad) {                          /* as the pythonfmu slaves: logged, step refused */
-        char m[MSG] = "input ";
-        int k = 0;
-        for (int i = 0; i < N_INPUTS; i++) {
-            double v = c->d.rv[INPUT_VR[i]];
-            if (!isfinite(v)) {
-                if (k++) append(m, ", ");
-                append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, v);
-            }
-        }
-        append(m, " is not finite: the next step is refused");
-        log_error(c, m);
-    }
-    return fmi2OK;
+    if (!comp) return fmi2Error;
+    return (fmi2Status)set_reals(comp, "fmi2SetReal", vr, n, value);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
@@ -244,8 +170,8 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
 {
     if (!comp) return fmi2Error;
     for (size_t i = 0; i < n; i++) {
-        fmi2Status s = set_value(comp, "fmi2SetInteger", 'I', vr[i], (double)value[i]);
-        if (s != fmi2OK) return s;
+        int s = set_value(comp, "fmi2SetInteger", 'I', vr[i], (double)value[i]);
+        if (s != ST_OK) return (fmi2Status)s;
     }
     return fmi2OK;
 }
@@ -255,8 +181,8 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
 {
     if (!comp) return fmi2Error;
     for (size_t i = 0; i < n; i++) {
-        fmi2Status s = set_value(comp, "fmi2SetBoolean", 'B', vr[i], value[i] ? 1.0 : 0.0);
-        if (s != fmi2OK) return s;
+        int s = set_value(comp, "fmi2SetBoolean", 'B', vr[i], value[i] ? 1.0 : 0.0);
+        if (s != ST_OK) return (fmi2Status)s;
     }
     return fmi2OK;
 }
@@ -272,26 +198,14 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
 /* -- FMU state -------------------------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state)
 {
-    Instance *c = comp;
-    if (!c || !state) return fmi2Error;
-    Data *copy = *state ? (Data *)*state : malloc(sizeof(Data));
-    if (!copy) return fmi2Error;
-    *copy = c->d;
-    *state = copy;
-    return fmi2OK;
+    if (!comp || !state) return fmi2Error;
+    return (fmi2Status)get_state(comp, state);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state)
 {
-    Instance *c = comp;
-    if (!c || !state) return fmi2Error;
-    const Data *s = state;
-    if (s->magic != DATA_MAGIC) {
-        log_error(c, "fmi2SetFMUstate: not a state of this model");
-        return fmi2Error;
-    }
-    c->d = *s;
-    return fmi2OK;
+    if (!comp || !state) return fmi2Error;
+    return (fmi2Status)set_state(comp, "fmi2SetFMUstate", state);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state)
@@ -320,23 +234,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byt
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *state)
 {
-    Instance *c = comp;
-    Data probe;
-    if (!c || !state) return fmi2Error;
-    if (size != sizeof(Data)) {
-        log_error(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this model");
-        return fmi2Error;
-    }
-    memcpy(&probe, bytes, sizeof probe);
-    if (probe.magic != DATA_MAGIC) {
-        log_error(c, "fmi2DeSerializeFMUstate: the bytes are not a state of this model");
-        return fmi2Error;
-    }
-    Data *copy = malloc(sizeof(Data));
-    if (!copy) return fmi2Error;
-    *copy = probe;
-    *state = copy;
-    return fmi2OK;
+    if (!comp || !state) return fmi2Error;
+    return (fmi2Status)deserialize_state(comp, "fmi2DeSerializeFMUstate", bytes, size, state);
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference u[],

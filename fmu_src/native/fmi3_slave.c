@@ -41,29 +41,6 @@ static fmi3Status unsupported(fmi3Instance instance, const char *call)
     return fmi3Error;
 }
 
-static int output_index(fmi3ValueReference vr)
-{
-    for (int i = 0; i < N_OUTPUTS; i++)
-        if (OUTPUT_VR[i] == vr) return i;
-    return -1;
-}
-
-static void set_starts(Instance *c)
-{
-    memset(&c->d, 0, sizeof c->d);
-    c->d.magic = DATA_MAGIC;
-    for (int i = 0; i < N_VARS; i++) c->d.rv[i] = VAR_START[i];
-    c->d.mode = MODE_INSTANTIATED;
-}
-
-static fmi3Status bad_vr(Instance *c, const char *call, fmi3ValueReference vr, const char *why)
-{
-    char m[MSG];
-    snprintf(m, sizeof m, "%s: value reference %u %s", call, (unsigned)vr, why);
-    log_error(c, m);
-    return fmi3Error;
-}
-
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
@@ -168,29 +145,12 @@ fmi3Status fmi3Reset(fmi3Instance instance)
 }
 
 /* -- variables -------------------------------------------------------------------------- */
-static fmi3Status get_values(Instance *c, const char *call, char type,
-                             const fmi3ValueReference vr[], size_t n, double *values)
-{
-    double out[N_OUTPUTS];
-    int have_out = 0;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= N_VARS) return bad_vr(c, call, vr[i], "does not exist");
-        if (VAR_TYPE[vr[i]] != type) return bad_vr(c, call, vr[i], "is of another type");
-        if (VAR_CAUSALITY[vr[i]] == 't') { values[i] = c->d.time; continue; }
-        int j = output_index(vr[i]);
-        if (j < 0) { values[i] = c->d.rv[vr[i]]; continue; }
-        if (!have_out) { plant_outputs(c, out); have_out = 1; }
-        values[i] = out[j];
-    }
-    return fmi3OK;
-}
-
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues)
 {
     if (!instance || nValues < nValueReferences) return fmi3Error;
-    return get_values(instance, "fmi3GetFloat64", 'R', valueReferences, nValueReferences,
-                      values);
+    return (fmi3Status)get_values(instance, "fmi3GetFloat64", 'R', valueReferences,
+                                  nValueReferences, values);
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -199,8 +159,8 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
     if (!instance || nValues < nValueReferences) return fmi3Error;
     for (size_t i = 0; i < nValueReferences; i++) {
         double v;
-        fmi3Status s = get_values(instance, "fmi3GetInt32", 'I', valueReferences + i, 1, &v);
-        if (s != fmi3OK) return s;
+        int s = get_values(instance, "fmi3GetInt32", 'I', valueReferences + i, 1, &v);
+        if (s != ST_OK) return (fmi3Status)s;
         values[i] = (fmi3Int32)v;
     }
     return fmi3OK;
@@ -212,54 +172,19 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     if (!instance || nValues < nValueReferences) return fmi3Error;
     for (size_t i = 0; i < nValueReferences; i++) {
         double v;
-        fmi3Status s = get_values(instance, "fmi3GetBoolean", 'B', valueReferences + i, 1, &v);
-        if (s != fmi3OK) return s;
+        int s = get_values(instance, "fmi3GetBoolean", 'B', valueReferences + i, 1, &v);
+        if (s != ST_OK) return (fmi3Status)s;
         values[i] = v != 0.0;
     }
-    return fmi3OK;
-}
-
-static fmi3Status set_value(Instance *c, const char *call, char type, fmi3ValueReference vr,
-                            double value)
-{
-    if (vr >= N_VARS) return bad_vr(c, call, vr, "does not exist");
-    if (VAR_TYPE[vr] != type) return bad_vr(c, call, vr, "is of another type");
-    if (VAR_CAUSALITY[vr] == 'o' || VAR_CAUSALITY[vr] == 't')
-        return bad_vr(c, call, vr, "cannot be set");
-    if (VAR_CAUSALITY[vr] == 'p' && c->d.mode > MODE_INITIALIZATION)
-        return bad_vr(c, call, vr, "is a fixed parameter: set it before "
-                      "fmi3ExitInitializationMode");
-    c->d.rv[vr] = value;
-    if (VAR_CAUSALITY[vr] == 'i') logic_input_changed(c);
-    else c->d.out_valid = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
 {
-    Instance *c = instance;
-    if (!c || nValues < nValueReferences) return fmi3Error;
-    int bad = 0;
-    for (size_t i = 0; i < nValueReferences; i++) {
-        fmi3Status s = set_value(c, "fmi3SetFloat64", 'R', valueReferences[i], values[i]);
-        if (s != fmi3OK) return s;
-        bad |= VAR_CAUSALITY[valueReferences[i]] == 'i' && !isfinite(values[i]);
-    }
-    if (bad) {                          /* as the pythonfmu3 slaves: logged, step refused */
-        char m[MSG] = "input ";
-        int k = 0;
-        for (int i = 0; i < N_INPUTS; i++) {
-            double v = c->d.rv[INPUT_VR[i]];
-            if (!isfinite(v)) {
-                if (k++) append(m, ", ");
-                append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, v);
-            }
-        }
-        append(m, " is not finite: the next step is refused");
-        log_error(c, m);
-    }
-    return fmi3OK;
+    if (!instance || nValues < nValueReferences) return fmi3Error;
+    return (fmi3Status)set_reals(instance, "fmi3SetFloat64", valueReferences,
+                                 nValueReferences, values);
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -267,9 +192,9 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
 {
     if (!instance || nValues < nValueReferences) return fmi3Error;
     for (size_t i = 0; i < nValueReferences; i++) {
-        fmi3Status s = set_value(instance, "fmi3SetInt32", 'I', valueReferences[i],
+        int s = set_value(instance, "fmi3SetInt32", 'I', valueReferences[i],
                                  (double)values[i]);
-        if (s != fmi3OK) return s;
+        if (s != ST_OK) return (fmi3Status)s;
     }
     return fmi3OK;
 }
@@ -279,9 +204,9 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
 {
     if (!instance || nValues < nValueReferences) return fmi3Error;
     for (size_t i = 0; i < nValueReferences; i++) {
-        fmi3Status s = set_value(instance, "fmi3SetBoolean", 'B', valueReferences[i],
+        int s = set_value(instance, "fmi3SetBoolean", 'B', valueReferences[i],
                                  values[i] ? 1.0 : 0.0);
-        if (s != fmi3OK) return s;
+        if (s != ST_OK) return (fmi3Status)s;
     }
     return fmi3OK;
 }
@@ -297,26 +222,14 @@ fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
 /* -- FMU state -------------------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    Instance *c = instance;
-    if (!c || !FMUState) return fmi3Error;
-    Data *copy = *FMUState ? (Data *)*FMUState : malloc(sizeof(Data));
-    if (!copy) return fmi3Error;
-    *copy = c->d;
-    *FMUState = copy;
-    return fmi3OK;
+    if (!instance || !FMUState) return fmi3Error;
+    return (fmi3Status)get_state(instance, FMUState);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
 {
-    Instance *c = instance;
-    if (!c || !FMUState) return fmi3Error;
-    const Data *s = FMUState;
-    if (s->magic != DATA_MAGIC) {
-        log_error(c, "fmi3SetFMUState: not a state of this model");
-        return fmi3Error;
-    }
-    c->d = *s;
-    return fmi3OK;
+    if (!instance || !FMUState) return fmi3Error;
+    return (fmi3Status)set_state(instance, "fmi3SetFMUState", FMUState);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
@@ -345,23 +258,9 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState)
 {
-    Instance *c = instance;
-    Data probe;
-    if (!c || !FMUState) return fmi3Error;
-    if (size != sizeof(Data)) {
-        log_error(c, "fmi3DeserializeFMUState: the bytes are not a state of this model");
-        return fmi3Error;
-    }
-    memcpy(&probe, serializedState, sizeof probe);
-    if (probe.magic != DATA_MAGIC) {
-        log_error(c, "fmi3DeserializeFMUState: the bytes are not a state of this model");
-        return fmi3Error;
-    }
-    Data *copy = malloc(sizeof(Data));
-    if (!copy) return fmi3Error;
-    *copy = probe;
-    *FMUState = copy;
-    return fmi3OK;
+    if (!instance || !FMUState) return fmi3Error;
+    return (fmi3Status)deserialize_state(instance, "fmi3DeserializeFMUState", serializedState,
+                                         size, FMUState);
 }
 
 /* -- co-simulation ---------------------------------------------------------------------- */

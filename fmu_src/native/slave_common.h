@@ -171,3 +171,135 @@ static int build_model(Instance *c, Model *model, char *why)
     }
     return 0;
 }
+
+
+/* -- what both FMI bindings do alike ------------------------------------------------------ */
+static int output_index(unsigned vr)
+{
+    for (int i = 0; i < N_OUTPUTS; i++)
+        if (OUTPUT_VR[i] == vr) return i;
+    return -1;
+}
+
+static void set_starts(Instance *c)
+{
+    memset(&c->d, 0, sizeof c->d);
+    c->d.magic = DATA_MAGIC;
+    for (int i = 0; i < N_VARS; i++) c->d.rv[i] = VAR_START[i];
+    c->d.mode = MODE_INSTANTIATED;
+}
+
+static int bad_vr(Instance *c, const char *call, unsigned vr, const char *why)
+{
+    char m[MSG];
+    snprintf(m, sizeof m, "%s: value reference %u %s", call, vr, why);
+    log_error(c, m);
+    return ST_ERROR;
+}
+
+static int plant_outputs(Instance *c, double *out);
+
+/* Values of ``n`` variables of ``type`` ('R', 'I', 'B'): parameters and inputs as set,
+ * outputs computed (once per call), the independent variable time (FMI 3.0). */
+static int get_values(Instance *c, const char *call, char type, const unsigned *vr, size_t n,
+                      double *values)
+{
+    double out[N_OUTPUTS];
+    int have_out = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= N_VARS) return bad_vr(c, call, vr[i], "does not exist");
+        if (VAR_TYPE[vr[i]] != type) return bad_vr(c, call, vr[i], "is of another type");
+        if (VAR_CAUSALITY[vr[i]] == 't') { values[i] = c->d.time; continue; }
+        int j = output_index(vr[i]);
+        if (j < 0) { values[i] = c->d.rv[vr[i]]; continue; }
+        if (!have_out) { plant_outputs(c, out); have_out = 1; }
+        values[i] = out[j];
+    }
+    return ST_OK;
+}
+
+static void logic_input_changed(Instance *c);
+
+/* Set one variable: parameters before initialization ends, inputs any time. */
+static int set_value(Instance *c, const char *call, char type, unsigned vr, double value)
+{
+    if (vr >= N_VARS) return bad_vr(c, call, vr, "does not exist");
+    if (VAR_TYPE[vr] != type) return bad_vr(c, call, vr, "is of another type");
+    if (VAR_CAUSALITY[vr] == 'o' || VAR_CAUSALITY[vr] == 't')
+        return bad_vr(c, call, vr, "cannot be set");
+    if (VAR_CAUSALITY[vr] == 'p' && c->d.mode > MODE_INITIALIZATION)
+        return bad_vr(c, call, vr, "is a fixed parameter: set it before exiting "
+                      "initialization mode");
+    c->d.rv[vr] = value;
+    if (VAR_CAUSALITY[vr] == 'i') logic_input_changed(c);
+    else c->d.out_valid = 0;
+    return ST_OK;
+}
+
+/* Set Real values; a non-finite input is logged (the next step is refused), as the
+ * pythonfmu slaves do. */
+static int set_reals(Instance *c, const char *call, const unsigned *vr, size_t n,
+                     const double *values)
+{
+    int bad = 0;
+    for (size_t i = 0; i < n; i++) {
+        int s = set_value(c, call, 'R', vr[i], values[i]);
+        if (s != ST_OK) return s;
+        bad |= VAR_CAUSALITY[vr[i]] == 'i' && !isfinite(values[i]);
+    }
+    if (bad) {
+        char m[MSG] = "input ";
+        int k = 0;
+        for (int i = 0; i < N_INPUTS; i++) {
+            double v = c->d.rv[INPUT_VR[i]];
+            if (!isfinite(v)) {
+                if (k++) append(m, ", ");
+                append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, v);
+            }
+        }
+        append(m, " is not finite: the next step is refused");
+        log_error(c, m);
+    }
+    return ST_OK;
+}
+
+/* -- FMU state: the whole Data block ------------------------------------------------------ */
+static int get_state(Instance *c, void **state)
+{
+    Data *copy = *state ? (Data *)*state : malloc(sizeof(Data));
+    if (!copy) return ST_ERROR;
+    *copy = c->d;
+    *state = copy;
+    return ST_OK;
+}
+
+static int set_state(Instance *c, const char *call, const void *state)
+{
+    const Data *s = state;
+    if (s->magic != DATA_MAGIC) {
+        char m[MSG];
+        snprintf(m, sizeof m, "%s: not a state of this model", call);
+        log_error(c, m);
+        return ST_ERROR;
+    }
+    c->d = *s;
+    return ST_OK;
+}
+
+static int deserialize_state(Instance *c, const char *call, const void *bytes, size_t size,
+                             void **state)
+{
+    Data probe;
+    if (size == sizeof(Data)) memcpy(&probe, bytes, sizeof probe);
+    if (size != sizeof(Data) || probe.magic != DATA_MAGIC) {
+        char m[MSG];
+        snprintf(m, sizeof m, "%s: the bytes are not a state of this model", call);
+        log_error(c, m);
+        return ST_ERROR;
+    }
+    Data *copy = malloc(sizeof(Data));
+    if (!copy) return ST_ERROR;
+    *copy = probe;
+    *state = copy;
+    return ST_OK;
+}
