@@ -103,6 +103,35 @@ def test_ssp_package_content_and_schema(package):
     assert ssp.validate_ssd(broken) != []
 
 
+def test_ssp_connections_and_parameters_are_the_closed_loops(package, sim2, fmus):
+    """Every connection of the closed-loop definition, and nothing else, is in the .ssd;
+    the .ssv holds exactly the run's parameter values (name, type, value) that our master
+    gives the FMUs (cosim.loop.ClosedLoop.parameters)."""
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+    with zipfile.ZipFile(package) as z:
+        ssd = etree.fromstring(z.read("SystemStructure.ssd"))
+        ssv = etree.fromstring(z.read("resources/sim2.ssv"))
+    found = {(f"{c.get('startElement')}.{c.get('startConnector')}",
+              f"{c.get('endElement')}.{c.get('endConnector')}")
+             for c in ssd.iter("{%s}Connection" % ns["ssd"])}
+    assert found == set(sim2.loop.connections)
+    values = {}
+    for p in ssv.iter("{%s}Parameter" % ns["ssv"]):
+        (kind,) = list(p)
+        text = kind.get("value")
+        tag = etree.QName(kind).localname
+        values[p.get("name")] = (tag, {"Real": float, "Integer": int,
+                                       "Boolean": lambda v: v == "true"}[tag](text))
+    expected = {}
+    for comp, params in sim2.loop.parameters(sim2, "adaptive", fmus).items():
+        for name, value in params.items():
+            tag = ("Boolean" if isinstance(value, bool) else "Integer" if isinstance(value, int)
+                   else "Real")
+            expected[f"{comp}.{name}"] = (tag, value)
+    assert values == expected
+
+
 def test_gauss_seidel_and_jacobi_differ_by_the_lag(ours):
     """The reference point for the engines: measured 1.1e-3 rad on q1 over 2 s."""
     diff = np.max(np.abs(ours["jacobi"]["q1"] - ours["gauss-seidel"]["q1"]))

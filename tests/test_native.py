@@ -92,8 +92,13 @@ def test_same_interface_as_the_pythonfmu_fmus(native_pairs):
 def test_native_fmus_validate_carry_sources_and_need_no_python(native_pairs, tmp_path):
     native_fmus = native_pairs[1]
     fmi = 3 if read_model_description(str(native_fmus["IWIPPlant"])).fmiVersion == "3.0" else 2
+    from fmpy.model_description import read_build_description
+
     for model, path in native_fmus.items():
         assert validate_fmu(str(path)) == [], model
+        configs = read_build_description(str(path), validate=True)   # fmi3BuildDescription.xsd
+        assert [f for c in configs for s in c.sourceFileSets for f in s.sourceFiles] == \
+            [f"fmi{fmi}_slave.c"]
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
             z.extractall(tmp_path / model)

@@ -171,7 +171,7 @@ static int logic_do_step(Instance *c, double t, double h)
         return ST_ERROR;
     }
     if (d->adaptive) {
-        double inc;
+        double inc = 0.0;
         in[2 + N_X] = d->K;
         model_increment(&d->model, d->phi, in, &inc);
         double next = d->theta_hat + inc;
