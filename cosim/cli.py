@@ -1,5 +1,5 @@
-"""Command line: ``idapbc build | design | generate | list | run | report | bench | sweep |
-export-ssp``.
+"""Command line: ``idapbc build | design | generate | tune | roa | list | run | report |
+bench | sweep | export-ssp``.
 
 Errors the user can fix (unknown scenario, bad TOML, bad step, missing FMU) print one line
 and exit with code 2; a run that an FMU stopped exits with code 1 after writing what it has.
@@ -54,6 +54,52 @@ def _cmd_generate(args):
     scripts = [p for models in files["scripts"].values() for p in models.values()]
     for path in [files["plant"], files["controller"], *scripts]:
         print(f"wrote {path}")
+    return 0
+
+
+def _cmd_tune(args):
+    from .certificate import CertificateError, tune
+
+    scenario = scenarios.load(args.scenario)
+    try:
+        t = tune(scenario, args.theta_bound)
+    except CertificateError as err:
+        raise UsageError(str(err)) from None
+    k_min = "none (the state term alone reaches c*)" if t["K_min"] is None else f"{t['K_min']:.4g}"
+    print(f"{scenario.name}: c* = {t['c_star']:.6g} J (lowest Hd - Hd_min where the pendulum "
+          f"falls), Hd(x0) - Hd_min = {t['state']:.6g} J, |theta - theta_hat(0)| <= "
+          f"{t['delta']:.4g}")
+    print(f"  smallest certified K: {k_min}")
+    print(f"  the scenario's K = {t['K']:.4g}: budget {t['budget']:.4g} J "
+          + ("< c*: certified, the pendulum cannot fall" if t["certified"]
+             else ">= c*: not certified"))
+    return 0
+
+
+def _cmd_roa(args):
+    missing = [m for m in ("dask", "distributed") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UsageError('the Monte Carlo runs on dask.distributed: pip install -e ".[sweep]"')
+    from .certificate import CertificateError, roa
+
+    if args.samples < 2:
+        raise UsageError(f"--samples {args.samples} must be >= 2")
+    scenario = scenarios.load(args.scenario)
+    out = args.out or str(Path("results") / "roa" / scenario.name)
+    try:
+        r = roa(scenario, out, samples=args.samples, delta=args.theta_bound, seed=args.seed,
+                stop=args.stop, workers=args.workers, runtime=args.runtime)
+    except CertificateError as err:
+        raise UsageError(str(err)) from None
+    print(f"{scenario.name}: c* = {r['c_star']:.6g} J, Delta = {r['delta']:.4g}, K = "
+          f"{r['K']:.4g} (Delta^2/2K = {r['parameter_term']:.4g} J)")
+    print(f"  {r['samples']} initial states, {r['certified']} certified: "
+          f"{r['certified_fallen']} of them fell, {r['certified_not_up']} did not stay up "
+          "(fallen or diverged)")
+    if r["conservatism"] is not None:
+        print(f"  {r['up']} stayed up, {r['up_outside_certified']} of them outside the "
+              f"certified set ({100 * r['conservatism']:.1f} %)")
+    print(f"wrote {out}/ (roa.json, roa.png, samples.json)")
     return 0
 
 
@@ -216,6 +262,25 @@ def parser():
     ge.add_argument("--out", help="directory that gets NAME/ (dist/generated; the IWIP's "
                     "committed copy: fmu_src)")
     ge.set_defaults(func=_cmd_generate)
+    tu = sub.add_parser("tune", help="the smallest adaptation gain K that certifies a "
+                        "scenario's initial state (energy certificate)")
+    tu.add_argument("scenario", help="scenario name or TOML path")
+    tu.add_argument("--theta-bound", type=float, metavar="DELTA",
+                    help="prior bound |theta - theta_hat(0)| (default: the scenario's own)")
+    tu.set_defaults(func=_cmd_tune)
+    ro = sub.add_parser("roa", help="certified region of attraction and a Monte Carlo of "
+                        "initial states through the FMUs (dask)")
+    ro.add_argument("scenario", help="scenario name or TOML path")
+    ro.add_argument("--theta-bound", type=float, metavar="DELTA",
+                    help="prior bound |theta - theta_hat(0)| (default: the scenario's own)")
+    ro.add_argument("--samples", type=int, default=2000, help="initial states (2000)")
+    ro.add_argument("--seed", type=int, default=1, help="random seed (1)")
+    ro.add_argument("--stop", type=float, default=10.0, help="simulated time per run [s] (10)")
+    ro.add_argument("--workers", type=int, help="LocalCluster processes (one per core)")
+    ro.add_argument("--runtime", choices=RUNTIMES, default="native",
+                    help="FMUs to run: native (default) or python")
+    ro.add_argument("--out", help="output directory (results/roa/SCENARIO)")
+    ro.set_defaults(func=_cmd_roa)
     ls = sub.add_parser("list", help="list the scenarios of every system")
     ls.set_defaults(func=_cmd_list)
     r = sub.add_parser("run", help="run a scenario with the standard and adaptive controller")

@@ -1,0 +1,231 @@
+"""Certified regions of attraction and adaptation gains from the energy certificate.
+
+Along the adaptive closed loop (Propositions 3.1/3.2, docs/design.md section 5)
+``W = Hd - Hd_min + (theta_hat - theta)^2 / (2K)`` has ``W' = -Kv yd^2 <= 0``, so ``W(t) <=
+W(0)``. Where ``Hd - Hd_min >= c*`` on the boundary of the region a run must not leave
+(``|q1 - q1*| = pi/2`` for a pendulum, the fall of :mod:`cosim.metrics`; or the lowest saddle
+of Hd, the loop's ``rim``), every initial state with
+
+    Hd(x0) - Hd_min + Delta^2 / (2K) < c*,     |theta - theta_hat(0)| <= Delta,
+
+stays inside: it cannot fall. :func:`level` computes ``c*`` from the controller's own
+(generated) Hd, :func:`tune` the smallest ``K`` that certifies a scenario's initial state,
+:func:`roa` runs a Monte Carlo of initial states through the FMUs on Dask
+(:mod:`cosim.sweep`) and sets each beside the certificate.
+"""
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import FALLEN_ANGLE
+
+
+class CertificateError(ValueError):
+    """A scenario the certificate cannot be computed for; the message says why."""
+
+
+def _law(scenario, run="adaptive"):
+    law, _, x0 = scenario.loop.model(scenario, run)
+    return law, tuple(x0)
+
+
+def _equilibrium(scenario, n):
+    names = scenario.loop.record["plant"][:n]
+    return tuple(float(scenario.loop.target.get(name, 0.0)) for name in names)
+
+
+def energy(scenario, x, run="adaptive"):
+    """``Hd(x) - Hd(x*)`` [J] of the scenario's controller (x = (q..., p...))."""
+    law, x0 = _law(scenario, run)
+    Hd = lambda y: law.model.law(0.0, *y)[1]              # noqa: E731
+    return Hd(tuple(x)) - Hd(_equilibrium(scenario, len(x0)))
+
+
+def level(scenario, boundary=FALLEN_ANGLE):
+    """``c*`` [J]: the lowest ``Hd - Hd_min`` on ``|q1 - q1*| = boundary`` (p = 0 there, as
+    the kinetic energy is >= 0; minimised over the other coordinates) and at the loop's rim
+    (the lowest saddle of Hd), and where each is; ``{"c_star", "boundary", "rim", "at"}``."""
+    from scipy.optimize import minimize
+
+    law, x0 = _law(scenario)
+    n = len(x0) // 2
+    eq = _equilibrium(scenario, len(x0))
+    Hd = lambda y: law.model.law(0.0, *y)[1]              # noqa: E731
+    H0 = Hd(eq)
+    best, at = math.inf, None
+    for side in (-1.0, 1.0):
+        q1 = eq[0] + side * boundary
+
+        def f(rest):
+            return Hd((q1, *rest, *(0.0,) * n)) - H0
+
+        start = np.array(eq[1:n], dtype=float)
+        if n == 1:
+            value, point = f(()), ()
+        else:
+            res = minimize(f, start, method="Nelder-Mead",
+                           options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 20000})
+            res2 = minimize(f, res.x, method="BFGS")
+            value, point = min((res.fun, tuple(res.x)), (res2.fun, tuple(res2.x)))
+        if value < best:
+            best, at = float(value), (q1, *point, *(0.0,) * n)
+    rim = None
+    if scenario.loop.rim is not None:
+        rim = Hd(tuple(scenario.loop.rim(scenario.loop.values(scenario, "adaptive")))) - H0
+    c_star = min(best, rim) if rim is not None else best
+    if not c_star > 0.0:
+        raise CertificateError(f"{scenario.name}: Hd - Hd_min is {c_star:.6g} J on the "
+                               "boundary: no certified region")
+    return {"c_star": c_star, "boundary": best, "rim": rim, "at": at}
+
+
+def _theta(scenario):
+    theta = scenario.loop.true_theta(scenario)
+    if theta is None:
+        raise CertificateError(f"{scenario.name}: the adaptive law estimates nothing "
+                               "(phi = 0): no parameter term to certify")
+    return theta
+
+
+def tune(scenario, delta=None):
+    """The smallest adaptation gain certifying the scenario's initial state.
+
+    ``delta``: the prior bound ``|theta - theta_hat(0)|`` (default: the scenario's actual
+    ``|theta - theta_hat(0)|``). Returns ``{"c_star", "state", "delta", "K_min", "K",
+    "budget", "certified"}``: ``K_min = delta^2 / (2 (c* - state))`` (None when the state
+    term alone reaches c*: no K certifies that start), the scenario's own K, and its budget
+    ``state + delta^2 / 2K`` against ``c*``.
+    """
+    law, x0 = _law(scenario)
+    theta = _theta(scenario)
+    if delta is None:
+        delta = abs(theta - law.theta_hat)
+    if not (math.isfinite(delta) and delta >= 0.0):
+        raise CertificateError(f"--theta-bound {delta!r} must be a number >= 0")
+    c = level(scenario)["c_star"]
+    state = energy(scenario, x0)
+    margin = c - state
+    K_min = (delta ** 2 / (2.0 * margin) if delta > 0 else 0.0) if margin > 0 else None
+    budget = state + (delta ** 2 / (2.0 * law.K) if delta > 0 else 0.0)
+    return {"c_star": c, "state": state, "delta": delta, "K_min": K_min, "K": law.K,
+            "budget": budget, "certified": budget < c}
+
+
+def certified(scenario, x0, delta, K):
+    """Whether the initial state ``x0`` is certified under ``delta`` with gain ``K``."""
+    c = level(scenario)["c_star"]
+    return energy(scenario, x0) + delta ** 2 / (2.0 * K) < c
+
+
+def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=10.0, workers=None,
+        runtime="native", log=print):
+    """Monte Carlo of initial states in the (q1, p1) plane (q2 = p2 = 0) and the (q1, q2)
+    plane (p = 0), half each, drawn from boxes 1.5 times the certified set's extent, run
+    through the FMUs on Dask with the adaptive law; each run's class beside the certificate.
+    Writes ``roa.json`` and ``roa.png`` into ``out_dir``; returns the summary."""
+    import json
+
+    from .results import write_json
+    from .sweep import run_sweep
+
+    t = tune(scenario, delta)
+    c, delta, K = t["c_star"], t["delta"], t["K"]
+    parameter = delta ** 2 / (2.0 * K)
+    if not parameter < c:
+        raise CertificateError(f"{scenario.name}: the parameter term Delta^2/2K = "
+                               f"{parameter:.4g} J alone reaches c* = {c:.4g} J: the certified "
+                               "set is empty (idapbc tune gives the K that makes room)")
+    law, x0 = _law(scenario)
+    eq = _equilibrium(scenario, len(x0))
+    extent = {}
+    for axis in (0, 1, 2):                  # q1, q2, p1: where W = c* along the axis
+        def w(v, axis=axis):
+            x = list(eq)
+            x[axis] = eq[axis] + v
+            return energy(scenario, x) + parameter - c
+        hi = 1.0
+        while w(hi) < 0 and hi < 1e9:
+            hi *= 2.0
+        lo = 0.0
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if w(mid) < 0 else (lo, mid)
+        extent[axis] = hi
+    box = {"q1": min(1.5 * extent[0], FALLEN_ANGLE), "q2": 1.5 * extent[1],
+           "p1": 1.5 * extent[2]}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for plane, axes in (("q1p1", {"plant.q1_0": box["q1"], "plant.p1_0": box["p1"]}),
+                        ("q1q2", {"plant.q1_0": box["q1"], "plant.q2_0": box["q2"]})):
+        spec = out / f"{plane}.toml"
+        lines = [f'name = "roa_{scenario.name}_{plane}"', f'base = "{scenario.source}"',
+                 'mode = "monte-carlo"', f"samples = {samples // 2}", f"seed = {seed}",
+                 f"stop = {stop!r}", 'runs = ["adaptive"]', "", "[monte-carlo]"]
+        for key, half in axes.items():
+            centre = eq[0] if key == "plant.q1_0" else 0.0
+            lines.append(f'"{key}" = {{ low = {centre - half!r}, high = {centre + half!r} }}')
+        spec.write_text("\n".join(lines) + "\n")
+        log(f"{plane}: {samples // 2} initial states, {stop:g} s each ({runtime} FMUs)")
+        summary = run_sweep(str(spec), out / plane, workers=workers, runtime=runtime)
+        import csv
+
+        with open(Path(summary["dir"]) / "results.csv") as f:
+            for r in csv.DictReader(f):
+                x = [float(r["plant.q1_0"]), float(r.get("plant.q2_0") or 0.0),
+                     float(r.get("plant.p1_0") or 0.0), 0.0]
+                w0 = energy(scenario, x) + parameter
+                rows.append({"plane": plane, "q1": x[0], "q2": x[1], "p1": x[2],
+                             "class": r["class"], "W0": w0, "certified": w0 < c})
+    cert = [r for r in rows if r["certified"]]
+    up = [r for r in rows if r["class"] in ("converged", "bounded")]
+    result = {
+        "scenario": scenario.name, "c_star": c, "delta": delta, "K": K,
+        "parameter_term": parameter, "samples": len(rows), "certified": len(cert),
+        "certified_fallen": sum(r["class"] == "fallen" for r in cert),
+        "certified_not_up": sum(r["class"] not in ("converged", "bounded") for r in cert),
+        "up": len(up), "up_outside_certified": sum(not r["certified"] for r in up),
+        "box": box, "stop": stop, "runtime": runtime}
+    result["conservatism"] = (result["up_outside_certified"] / len(up)) if up else None
+    write_json(out / "roa.json", result)
+    with open(out / "samples.json", "w") as f:
+        json.dump(rows, f)
+    _figure(scenario, rows, c, parameter, box, eq, out / "roa.png")
+    return result
+
+
+def _figure(scenario, rows, c, parameter, box, eq, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"converged": "tab:green", "bounded": "tab:blue", "fallen": "tab:red",
+              "diverged": "tab:orange", "error": "black"}
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, plane, (xn, yn), (xs, ys) in (
+            (axes[0], "q1p1", ("q1", "p1"), (0, 2)), (axes[1], "q1q2", ("q1", "q2"), (0, 1))):
+        pts = [r for r in rows if r["plane"] == plane]
+        for cls, color in colors.items():
+            sel = [r for r in pts if r["class"] == cls]
+            if sel:
+                ax.scatter([r[xn] for r in sel], [r[yn] for r in sel], s=6, c=color,
+                           label=f"{cls} ({len(sel)})", alpha=0.7)
+        gx = np.linspace(eq[0] - box["q1"], eq[0] + box["q1"], 161)
+        gy = np.linspace(-box[yn], box[yn], 161)
+        Z = np.empty((len(gy), len(gx)))
+        for i, yv in enumerate(gy):
+            for j, xv in enumerate(gx):
+                x = list(eq)
+                x[xs], x[ys] = xv, yv
+                Z[i, j] = energy(scenario, x) + parameter
+        ax.contour(gx, gy, Z, levels=[c], colors="k", linewidths=1.5)
+        ax.set_xlabel(f"{xn}(0)")
+        ax.set_ylabel(f"{yn}(0)")
+        ax.set_title(f"{plane[:2]}-{plane[2:]} plane: certified set W(0) < c* (black)")
+        ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"{scenario.name}: c* = {c:.4g} J, Delta^2/2K = {parameter:.3g} J")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
