@@ -77,6 +77,16 @@ def _numbers(values, width=6):
                      for v in values)
 
 
+def inertia_stall(d, regressor, overrides=None):
+    """``theta* = -1 / (v^T M v)`` of an inertia case: the theta at which the estimated
+    inverse inertia ``M^-1 + theta v v^T`` is singular, and at which the adaptive law's
+    torque vanishes at every ``(q1*, q2, p = 0)`` (equal to :func:`cosim.report
+    .stalled_estimate` on the IWIP, -22.906, and on the reaction wheel, to 1e-15)."""
+    v = d.values(overrides)
+    vec = d.numeric(regressor.direction, v).ravel()
+    return float(-1.0 / (vec @ d.numeric(d.system.M, v) @ vec))
+
+
 def report(d, latex=False, overrides=None):
     """The design ``d`` (a :class:`controller.symbolic.SymbolicDesign`) as markdown: the
     model, the solved matching equation, the law, the regressors, the numbers and checks."""
@@ -123,6 +133,15 @@ def report(d, latex=False, overrides=None):
             lines.append(f"| {code} | {r.kind}{extra} | {r.theta} | {f(r.Phi.T)} | "
                          f"{n(r.Phi.T)} |")
         lines += ["", "Each case's unmatched part (3.25) [0 I_r](phi1 - phi2) simplifies to 0."]
+        for code, r in d.regressors.items():
+            if r.direction is not None:
+                star = inertia_stall(d, r, overrides)
+                lines += ["", f"Case {code}: the estimate stalls at theta* = -1/(v^T M v) = "
+                          f"{star:.6g}, where the estimated inverse inertia M^-1 + theta v "
+                          "v^T is singular (det = det(M^-1) (1 + theta v^T M v)); there the "
+                          "adaptive torque vanishes at every (q1*, q2, p = 0), so the "
+                          "estimate should be kept away from it (theta_min, theta_max of the "
+                          "controller FMU)."]
     else:
         lines.append("No uncertainty cases in the description.")
     lines += ["", "## Numbers at the description's values", "",

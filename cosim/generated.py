@@ -163,7 +163,8 @@ def loop_from_files(files, name, system, **overrides):
         c = values["controller"]
         model = C.MODEL(**{name: c[name] for name, *_ in C.PARAMETERS})
         return GeneratedAdaptive(model, phi=c["phi"], K=c["K"], theta_hat_0=c["theta_hat_0"],
-                                 adaptive=c["adaptive"], codes=codes)
+                                 adaptive=c["adaptive"], codes=codes,
+                                 theta_min=c["theta_min"], theta_max=c["theta_max"])
 
     def plant(values):
         p = values["plant"]

@@ -12,6 +12,7 @@ each value reference's type, causality, start value and role) and the FMI header
 for this platform is compiled with :func:`fmpy.build.build_platform_binary` (CMake and a C
 compiler). The binary needs only the C library and libm: no Python.
 """
+import math
 from pathlib import Path
 import shutil
 import tempfile
@@ -54,7 +55,8 @@ def _roles(md, module):
     outputs = [row[0] for row in module.OUTPUTS] if plant else [
         "u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd"]
     state = [row[0] + "_0" for row in module.STATE] if plant else []
-    special = {"adaptive", "phi", "K", "theta_hat_0", "input_coordinates"}
+    special = {"adaptive", "phi", "K", "theta_hat_0", "input_coordinates", "theta_min",
+               "theta_max"}
     roles = {}
     for v in md.modelVariables:
         n = v.name
@@ -92,7 +94,10 @@ def variables_c(md, module, guid, noop=False):
             return "0.0"
         if v.type == "Boolean":
             return "1.0" if str(v.start).lower() in ("true", "1") else "0.0"
-        return repr(float(v.start))
+        value = float(v.start)
+        if not math.isfinite(value):
+            return "NAN" if value != value else ("INFINITY" if value > 0 else "-INFINITY")
+        return repr(value)
 
     def ints(name, values):
         return f"static const unsigned {name}[] = {{{', '.join(map(str, values)) or '0'}}};"
@@ -116,7 +121,8 @@ def variables_c(md, module, guid, noop=False):
     if plant:
         lines.append(ints("X0_VR", [vr[n] for n in state]))
     else:
-        for name in ("adaptive", "phi", "K", "theta_hat_0", "input_coordinates"):
+        for name in ("adaptive", "phi", "K", "theta_hat_0", "input_coordinates", "theta_min",
+                     "theta_max"):
             lines.append(f"#define VR_{name.upper()} {vr.get(name, 0)}")
     return "\n".join(lines) + "\n"
 

@@ -7,6 +7,10 @@ library only.
 """
 import math
 
+#: The default bounds of the estimate, +-1e300: no projection (a value every tool writes and
+#: reads back exactly, unlike the largest double).
+UNBOUNDED = 1e300
+
 
 class GeneratedAdaptive:
     """The adaptive law of Propositions 3.1/3.2 over a generated controller model (one input).
@@ -14,18 +18,28 @@ class GeneratedAdaptive:
     ``model`` is an instance of a class written by :mod:`controller.runtime` (methods
     ``law``, ``phi_<code>``, ``phi_int_<code>``); the interface is :class:`AdaptiveIDAPBC`'s:
     ``u = u_ida - Phi theta_hat``, ``theta_hat' = K Phi yd``, integrated over each step with
-    the state held. Pure Python: this runs in generated controller FMUs.
+    the state held. ``theta_min``, ``theta_max``: the estimate is projected onto this
+    interval after each step (clipped); unbounded by default, the thesis' law. When the true
+    theta lies in the interval the projection only brings the estimate closer to it, so
+    ``W = Hd - Hd_min + (theta_hat - theta)^2 / 2K`` still does not increase. Pure Python:
+    this runs in generated controller FMUs.
     """
 
-    def __init__(self, model, phi=0, K=1.0, theta_hat_0=0.0, adaptive=True, codes=()):
+    def __init__(self, model, phi=0, K=1.0, theta_hat_0=0.0, adaptive=True, codes=(),
+                 theta_min=-UNBOUNDED, theta_max=UNBOUNDED):
         if phi != 0 and phi not in codes:
             raise ValueError(f"phi = {phi!r} is not a regressor code (0 none"
                              + "".join(f", {c}" for c in codes) + ")")
         if adaptive and phi != 0 and not K > 0.0:
             raise ValueError(f"K = {K!r} must be > 0 when adaptation is on")
-        for name, value in (("K", K), ("theta_hat_0", theta_hat_0)):
+        for name, value in (("K", K), ("theta_hat_0", theta_hat_0), ("theta_min", theta_min),
+                            ("theta_max", theta_max)):
             if not math.isfinite(value):
                 raise ValueError(f"{name} = {value!r} must be finite")
+        if not theta_min <= theta_hat_0 <= theta_max:
+            raise ValueError(f"theta_hat_0 = {theta_hat_0!r} must lie in [theta_min, "
+                             f"theta_max] = [{theta_min!r}, {theta_max!r}]")
+        self.theta_min, self.theta_max = float(theta_min), float(theta_max)
         self.model, self.phi, self.K = model, phi, K
         self.adaptive = bool(adaptive) and phi != 0
         self.theta_hat = float(theta_hat_0)
@@ -53,5 +67,8 @@ class GeneratedAdaptive:
     def advance(self, t, h, *x):
         if self.adaptive:
             yd = self.model.law(t, *x)[2]
-            self.theta_hat += self.K * yd * self._phi_int(t, h, *x)
+            new = self.theta_hat + self.K * yd * self._phi_int(t, h, *x)
+            if math.isfinite(new):              # an overflow stays visible to the slave
+                new = min(max(new, self.theta_min), self.theta_max)
+            self.theta_hat = new
         return self.theta_hat

@@ -15,7 +15,7 @@ import math
 
 from fmu_common import (AdaptiveLawState, guarded_initialization, guarded_outputs,
                         guarded_step, MAX_STATE)
-from adaptive_law import GeneratedAdaptive
+from adaptive_law import UNBOUNDED, GeneratedAdaptive
 
 
 _RULES = {"> 0": lambda v: v > 0.0, ">= 0": lambda v: v >= 0.0}
@@ -172,6 +172,10 @@ class GeneratedControllerLogic(AdaptiveLawState):
             kind="integer")
         self.parameter("K", "1", "adaptation gain K > 0")
         self.parameter("theta_hat_0", "1", "initial estimate theta_hat(0)")
+        self.theta_min, self.theta_max = -UNBOUNDED, UNBOUNDED
+        self.parameter("theta_min", "1", "lower bound of the estimate (projection; the "
+                       "default -1e300 leaves the thesis' law unbounded)")
+        self.parameter("theta_max", "1", "upper bound of the estimate (projection)")
         self._n = len(gen.INPUTS) // 2 if gen.MEASURED else len(gen.INPUTS)   # 2n: q, p
         if gen.MEASURED:
             self.input_coordinates = 0
@@ -202,6 +206,8 @@ class GeneratedControllerLogic(AdaptiveLawState):
             self._from_measured = model.from_measured
         return GeneratedAdaptive(model, phi=int(self.phi), K=float(self.K),
                                  theta_hat_0=float(self.theta_hat_0),
+                                 theta_min=float(self.theta_min),
+                                 theta_max=float(self.theta_max),
                                  adaptive=bool(self.adaptive),
                                  codes=tuple(code for code, *_ in gen.REGRESSORS))
 

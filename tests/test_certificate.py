@@ -88,3 +88,56 @@ def test_tune_command(capsys):
     assert cli.main(["tune", "sim1"]) == 2                   # phi = 0: nothing estimated
     err = capsys.readouterr().err
     assert "estimates nothing" in err and "--theta-bound -1" in err
+
+
+@pytest.mark.parametrize("system, scenario", [("iwip", "sim7"),
+                                              ("reaction_wheel", "reaction_wheel_friction")])
+def test_the_inertia_stall_is_where_the_estimated_inverse_inertia_is_singular(system,
+                                                                             scenario):
+    """theta* of the report (the estimate at which the adaptive torque vanishes for every
+    wheel angle, computed from the generated law) equals -1/(v^T M v) of the designer, the
+    theta at which M^-1 + theta v v^T loses rank (IWIP: -22.906; reaction wheel: -208.17)."""
+    from controller import symbolic
+
+    from cosim import designs
+    from cosim.report import stalled_estimate
+
+    d = symbolic.design(designs.load(system))
+    (case,) = [r for r in d.regressors.values() if r.direction is not None]
+    s = scenarios.load(scenario)
+    s = replace(s, parameters={**s.parameters, "controller": {
+        **s.parameters["controller"], "phi": case.phi, "K": 1.0}})
+    star = designs.inertia_stall(d, case)
+    np.testing.assert_allclose(stalled_estimate(s), star, rtol=1e-12)
+    v = d.numeric(case.direction, d.values()).ravel()
+    Minv = np.linalg.inv(d.numeric(d.system.M, d.values()))
+    assert abs(np.linalg.det(Minv + star * np.outer(v, v))) < 1e-9 * abs(np.linalg.det(Minv))
+    assert "stalls at theta*" in designs.report(d)
+
+
+def test_projection_keeps_the_estimate_in_its_interval_and_the_certificate(fmus,
+                                                                            native_fmus):
+    """sim7 with theta in [-22.5, 25] (the true D11 = -22 inside, theta* = -22.906 outside):
+    the estimate rides on the bound, W does not increase beyond the sampling error (both
+    runtimes, equal to 1e-12), and
+    the run settles sooner than the thesis' unbounded law (measured 34.6 s against 56.2 s
+    over 400 s; q2 still drifts: 89 rad at the end against 118)."""
+    s = scenarios.load("sim7")
+    ctrl = {**s.parameters["controller"], "theta_min": -22.5, "theta_max": 25.0}
+    bounded = replace(s, parameters={**s.parameters, "controller": ctrl})
+    runs = {}
+    for name, pair in (("python", fmus), ("native", native_fmus)):
+        runs[name], res = simulate(bounded, "adaptive", pair, stop=60.0)
+        assert res.status == "ok"
+    a, b = runs["python"], runs["native"]
+    for k in ("q1", "q2", "u", "theta_hat"):
+        np.testing.assert_allclose(b[k], a[k], rtol=1e-12, atol=1e-12)
+    assert a["theta_hat"].min() == -22.5 and a["theta_hat"].max() <= 25.0
+    assert np.mean(a["theta_hat"] == -22.5) > 0.5            # the bound is active
+    K, theta = ctrl["K"], -22.0
+    W = a["Hd"] + (a["theta_hat"] - theta) ** 2 / (2 * K)
+    # W' = -Kv yd^2 up to the sampling error (the zero-order hold of u: 2.5e-6 J in the
+    # first step, with and without the bound, against a drop of 0.063 J over 60 s)
+    assert np.max(W) <= W[0] + 1e-3 * (W[0] - W.min()) and W[-1] < W[0] - 0.05
+    free, _ = simulate(s, "adaptive", native_fmus, stop=60.0)
+    assert free["theta_hat"].min() < -22.906                  # unbounded: passes theta*

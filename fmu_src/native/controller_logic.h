@@ -40,15 +40,27 @@ static int build_law(Instance *c, Model *model, Data *law, char *why)
         snprintf(why, MSG, "K = %s must be > 0 when adaptation is on", t);
         return 1;
     }
-    const char *names[2] = {"K", "theta_hat_0"};
-    double values[2] = {K, theta0};
-    for (int i = 0; i < 2; i++) {
+    double lo = d->rv[VR_THETA_MIN], hi = d->rv[VR_THETA_MAX];
+    const char *names[4] = {"K", "theta_hat_0", "theta_min", "theta_max"};
+    double values[4] = {K, theta0, lo, hi};
+    for (int i = 0; i < 4; i++) {
         if (!isfinite(values[i])) {
             py_repr(values[i], t, sizeof t);
             snprintf(why, MSG, "%s = %s must be finite", names[i], t);
             return 1;
         }
     }
+    if (!(lo <= theta0 && theta0 <= hi)) {
+        char a[64], b[64];
+        py_repr(theta0, t, sizeof t);
+        py_repr(lo, a, sizeof a);
+        py_repr(hi, b, sizeof b);
+        snprintf(why, MSG, "theta_hat_0 = %s must lie in [theta_min, theta_max] = [%s, %s]",
+                 t, a, b);
+        return 1;
+    }
+    law->theta_min = lo;
+    law->theta_max = hi;
     law->phi = phi;
     law->K = K;
     law->adaptive = adaptive && phi != 0;
@@ -154,22 +166,7 @@ static int logic_do_step(Instance *c, double t, double h)
     state_of(c, &d->model, d->measured, in + 2);
     for (int i = 0; i < N_X; i++) sum += in[2 + i];
     py_g(t, 6, tt, sizeof tt);
-    if (!isfinite(sum)) {
-        int first = d->measured ? N_X : 0, bad = 0;
-        m[0] = '\0';
-        append(m, "input ");
-        for (int i = 0; i < N_X; i++) {
-            double v = d->rv[INPUT_VR[first + i]];
-            if (!isfinite(v)) {
-                if (bad++) append(m, ", ");
-                append(m, INPUT_NAMES[first + i]); append(m, " = "); append_repr(m, v);
-            }
-        }
-        if (!bad) append(m, "sum");
-        append(m, " at t = "); append(m, tt); append(m, " s is not finite; step refused");
-        log_error(c, m);
-        return ST_ERROR;
-    }
+    if (!isfinite(sum)) return refuse_inputs(c, t, d->measured ? N_X : 0, N_X);
     if (d->adaptive) {
         double inc = 0.0;
         in[2 + N_X] = d->K;
@@ -182,7 +179,8 @@ static int logic_do_step(Instance *c, double t, double h)
             log_error(c, m);
             return ST_ERROR;
         }
-        d->theta_hat = next;
+        d->theta_hat = next < d->theta_min ? d->theta_min
+                       : next > d->theta_max ? d->theta_max : next;    /* projection */
     }
     d->time = t + h;
     d->out_valid = 0;

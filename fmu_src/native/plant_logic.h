@@ -76,23 +76,7 @@ static int logic_do_step(Instance *c, double t, double h)
     double in[1 + N_X + N_INPUTS], sum = 0.0;
     if (d->refused) return step_refused(c);
     for (int i = 0; i < N_INPUTS; i++) sum += d->rv[INPUT_VR[i]];
-    if (!isfinite(sum)) {
-        m[0] = '\0';
-        append(m, "input ");
-        int bad = 0;
-        for (int i = 0; i < N_INPUTS; i++) {
-            double u = d->rv[INPUT_VR[i]];
-            if (!isfinite(u)) {
-                if (bad++) append(m, ", ");
-                append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, u);
-            }
-        }
-        if (!bad) append(m, "sum");
-        py_g(t, 6, tt, sizeof tt);
-        append(m, " at t = "); append(m, tt); append(m, " s is not finite; step refused");
-        log_error(c, m);
-        return ST_ERROR;
-    }
+    if (!isfinite(sum)) return refuse_inputs(c, t, 0, N_INPUTS);
     in[0] = t;
     memcpy(in + 1, d->x, sizeof d->x);
     for (int i = 0; i < N_INPUTS; i++) in[1 + N_X + i] = d->rv[INPUT_VR[i]];

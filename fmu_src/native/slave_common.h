@@ -29,7 +29,7 @@ typedef struct {
     double x[N_X];               /* plant state */
     double theta_hat;            /* controller estimate */
     int phi, adaptive, measured;
-    double K;
+    double K, theta_min, theta_max;  /* gain, bounds of the estimate (projection) */
     int out_valid;
     double out[N_OUTPUTS];
 } Data;
@@ -172,6 +172,26 @@ static int build_model(Instance *c, Model *model, char *why)
     return 0;
 }
 
+
+/* Refuse the step at ``t`` for the non-finite ones of the inputs ``first .. first + n - 1``
+ * (their sum overflowing when each is finite), in the pythonfmu slaves' words. */
+static int refuse_inputs(Instance *c, double t, int first, int n)
+{
+    char m[MSG] = "input ", tt[64];
+    int bad = 0;
+    for (int i = first; i < first + n; i++) {
+        double v = c->d.rv[INPUT_VR[i]];
+        if (!isfinite(v)) {
+            if (bad++) append(m, ", ");
+            append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, v);
+        }
+    }
+    if (!bad) append(m, "sum");
+    py_g(t, 6, tt, sizeof tt);
+    append(m, " at t = "); append(m, tt); append(m, " s is not finite; step refused");
+    log_error(c, m);
+    return ST_ERROR;
+}
 
 /* -- what both FMI bindings do alike ------------------------------------------------------ */
 static int output_index(unsigned vr)
