@@ -163,8 +163,9 @@ def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=10.0, workers=
         lines = [f'name = "roa_{scenario.name}_{plane}"', f'base = "{scenario.source}"',
                  'mode = "monte-carlo"', f"samples = {samples // 2}", f"seed = {seed}",
                  f"stop = {stop!r}", 'runs = ["adaptive"]', "", "[monte-carlo]"]
+        centres = {"plant.q1_0": eq[0], "plant.q2_0": eq[1], "plant.p1_0": 0.0}
         for key, half in axes.items():
-            centre = eq[0] if key == "plant.q1_0" else 0.0
+            centre = centres[key]
             lines.append(f'"{key}" = {{ low = {centre - half!r}, high = {centre + half!r} }}')
         spec.write_text("\n".join(lines) + "\n")
         log(f"{plane}: {samples // 2} initial states, {stop:g} s each ({runtime} FMUs)")
@@ -213,7 +214,7 @@ def _figure(scenario, rows, c, parameter, box, eq, path):
                 ax.scatter([r[xn] for r in sel], [r[yn] for r in sel], s=6, c=color,
                            label=f"{cls} ({len(sel)})", alpha=0.7)
         gx = np.linspace(eq[0] - box["q1"], eq[0] + box["q1"], 161)
-        gy = np.linspace(-box[yn], box[yn], 161)
+        gy = np.linspace(eq[ys] - box[yn], eq[ys] + box[yn], 161)
         Z = np.empty((len(gy), len(gx)))
         for i, yv in enumerate(gy):
             for j, xv in enumerate(gx):

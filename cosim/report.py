@@ -16,6 +16,7 @@ A ``[claim]`` table::
     partly = ["adaptive.verdict == 'converged'"]    # optional
     finding = "adaptive settles in {adaptive.settling_time:.3g} s."   # the "Measured." text
     why = "What we could establish."                # optional, shown unless reproduced
+    note = "Seen also in docs/x.md."                # optional, shown whatever the verdict
 
 Verdict: every ``reproduced`` condition holds -> reproduced; else, if ``partly`` is given and
 every one of its conditions holds -> partly; else not reproduced. A claim without
@@ -341,6 +342,7 @@ class Rule:
     finding: dict               # verdict -> parsed template
     why: list
     references: frozenset       # other scenarios whose run metrics the rule needs
+    note: list = ()             # shown whatever the verdict
 
 
 @dataclass(frozen=True)
@@ -351,6 +353,7 @@ class Judgement:
     finding: str = ""
     why: str = ""
     checks: tuple = ()
+    note: str = ""
 
 
 def source_name(scenario):
@@ -471,14 +474,16 @@ def claim_rule(scenario, known=None):
                              f"{', '.join(sorted(need - set(finding)))}")
         finding = {v: template(f"finding.{v}", t) for v, t in finding.items()}
     why = template("why", claim.get("why", ""))
+    note = template("note", claim.get("note", ""))
     refs = set()
     for cond in reproduced + partly:
         refs |= {r.scenario for r in cond.refs() if r.kind == "metric"}
-    for parts in [*finding.values(), why]:
+    for parts in [*finding.values(), why, note]:
         refs |= {p[0].scenario for p in parts if not isinstance(p, str)
                  and p[0].kind == "metric"}
     refs -= {"", scenario.name}
-    return Rule(source_name(scenario), reproduced, partly, finding, why, frozenset(refs))
+    return Rule(source_name(scenario), reproduced, partly, finding, why, frozenset(refs),
+                note)
 
 
 # -- evaluation ---------------------------------------------------------------------------------
@@ -570,7 +575,8 @@ def judge_scenario(scenario, metrics, others=None, known=None):
         verdict = NOT
     finding = values.render(rule.finding[verdict]) if verdict in rule.finding else ""
     why = values.render(rule.why) if verdict != REPRODUCED else ""
-    return Judgement(verdict, finding, why, tuple(checks))
+    note = values.render(rule.note) if rule.note else ""
+    return Judgement(verdict, finding, why, tuple(checks), note)
 
 
 def run_references(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, others=None,
@@ -707,6 +713,8 @@ def write_report(M, S, summaries, path="docs/reproduction.md"):
         lines += [f"**Verdict: {j.verdict}.**", ""]
         if j.why:
             lines += [f"**Why.** {j.why}", ""]
+        if j.note:
+            lines += [f"**Note.** {j.note}", ""]
         lines += [f"**Rule.** {rule_text(s, j)}", ""]
         runs = list(M[n])
         lines += ["| metric | " + " | ".join(runs) + " |", "| --- |" + " --- |" * len(runs)]

@@ -93,7 +93,7 @@ def _names(keys):
     return ", ".join(sorted(keys))
 
 
-_CLAIM = {"text", "reproduced", "partly", "finding", "why"}
+_CLAIM = {"text", "reproduced", "partly", "finding", "why", "note"}
 _CLAIM_VERDICTS = ("reproduced", "partly", "not reproduced")
 
 
@@ -101,7 +101,8 @@ def _claim(claim, where):
     """The ``[claim]`` table with its keys and types checked (a plain string is its ``text``).
 
     ``reproduced``/``partly`` are lists of conditions, ``finding`` a template or a table of
-    templates by verdict, ``why`` a template; :mod:`cosim.report` parses and judges them.
+    templates by verdict, ``why`` a template (shown unless reproduced), ``note`` a template
+    shown whatever the verdict; :mod:`cosim.report` parses and judges them.
     """
     if isinstance(claim, str):
         return {"text": claim}
@@ -112,7 +113,7 @@ def _claim(claim, where):
     if bad:
         raise ScenarioError(f"{where}: unknown [claim] key(s) {_names(bad)} "
                             f"(known: {_names(_CLAIM)})")
-    for key in ("text", "why"):
+    for key in ("text", "why", "note"):
         if not isinstance(claim.get(key, ""), str):
             raise ScenarioError(f"{where}: [claim] {key} = {claim[key]!r} must be a text")
     for key in ("reproduced", "partly"):

@@ -437,3 +437,16 @@ def test_generated_text_points_inside_the_repository(fake_runner, tmp_path):
     assert "docs/design.md section 3" in text
     assert "**Rule.** `cosim/scenarios/sim1.toml` [claim]: reproduced if " \
            "`standard.verdict == 'converged'` (holds)." in text
+
+
+def test_a_note_is_shown_whatever_the_verdict():
+    """[claim] note: rendered for a reproduced claim (where why is not) and for a failed one,
+    with its references filled in."""
+    claim = {"text": "t", "reproduced": ["adaptive.verdict == 'converged'"],
+             "why": "because", "note": "settled in {adaptive.settling_time:.2f} s"}
+    metrics = {"standard": run(), "adaptive": run(verdict="converged", settling_time=1.5)}
+    j = report.judge_scenario(user(claim), metrics)
+    assert (j.verdict, j.why, j.note) == (REPRODUCED, "", "settled in 1.50 s")
+    metrics["adaptive"] = run(verdict="bounded", settling_time=2.25)
+    j = report.judge_scenario(user(claim), metrics)
+    assert (j.verdict, j.why, j.note) == (NOT, "because", "settled in 2.25 s")
