@@ -64,7 +64,7 @@ def pytest_unconfigure(config):
     import os
     import sys
 
-    if "status" in _EXIT:
+    if "status" in _EXIT and "mutmut" not in sys.modules:  # mutmut runs pytest in-process
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(_EXIT["status"])

@@ -7,6 +7,7 @@ import pytest
 from cosim import metrics
 
 T = np.linspace(0.0, 10.0, 10001)                       # 1 ms samples
+FALLEN = metrics.FALLEN_ANGLE
 
 
 def _run(q1, u=None, q2=None, theta_hat=None):
@@ -56,3 +57,151 @@ def test_a_swing_up_that_arrives_and_leaves_has_fallen_when_it_leaves():
 def test_a_run_that_never_arrives_has_fallen_from_the_start():
     m = metrics.compute(_run(np.full(len(T), 3.0)))
     assert m["fallen_at"] == 0.0 and m["verdict"] == "diverged"
+
+
+def test_damped_oscillation_overshoot_and_the_tail():
+    """q1 = 0.2 exp(-t) cos(2t): its first negative extremum is at t = (pi - atan(1/2))/2,
+    -0.2 * 0.23443 (overshoot 23.44 %); over the last 10 % (t >= 9) |q1| <= 0.2 e^-9; the tail
+    against the 50-60 % window decays as about e^-4."""
+    m = metrics.compute(_run(0.2 * np.exp(-T) * np.cos(2 * T)))
+    ts = (math.pi - math.atan(0.5)) / 2
+    expected = -math.exp(-ts) * math.cos(2 * ts) * 100.0
+    assert m["overshoot"] == pytest.approx(expected, rel=1e-5)
+    assert m["ultimate_bound_q1"] <= 0.2 * math.exp(-9.0) * (1 + 1e-9)
+    assert m["ultimate_bound_q1"] > 0.1 * 0.2 * math.exp(-10.0)
+    assert m["max_abs_q1"] == 0.2 and m["verdict"] == "converged"
+    plain = metrics.compute(_run(0.2 * np.exp(-T)))      # tail max at t = 9, window max at 5
+    assert plain["tail_growth"] == pytest.approx(math.exp(-4.0), rel=1e-9)
+
+
+def test_torque_peak_and_effort_of_a_sine():
+    """u = 1.5 sin(t) on [0, 10] s: peak 1.5, integral of u^2 = 2.25 (5 - sin(20)/4)."""
+    m = metrics.compute(_run(0.2 * np.exp(-T), u=1.5 * np.sin(T)))
+    assert m["peak_u"] == pytest.approx(1.5, rel=1e-6)
+    assert m["int_u2"] == pytest.approx(2.25 * (5.0 - math.sin(20.0) / 4.0), rel=1e-6)
+
+
+def test_estimate_wheel_angle_status_and_duration():
+    theta_hat = 0.8 * (1.0 - np.exp(-T))
+    m = metrics.compute(_run(0.2 * np.exp(-T), q2=-3.0 + T, theta_hat=theta_hat),
+                        theta_true=0.8, status="stopped")
+    assert m["final_theta_hat"] == pytest.approx(0.8 * (1.0 - math.exp(-10.0)), rel=1e-12)
+    assert m["theta_error"] == pytest.approx(-0.8 * math.exp(-10.0), rel=1e-9)
+    assert m["theta_true"] == 0.8 and m["final_q2"] == 7.0
+    assert (m["status"], m["duration"], m["samples"]) == ("stopped", 10.0, len(T))
+    default = metrics.compute(_run(0.2 * np.exp(-T)))
+    assert default["status"] == "ok" and default["theta_error"] is None
+
+
+def test_coordinates_are_measured_from_the_target():
+    """A flexible joint's upright is q* = (pi, pi): the same decay about it gives the same
+    metrics as about 0, and a run sitting at 0 is pi away from it (fallen from the start)."""
+    about0 = metrics.compute(_run(0.2 * np.exp(-T), q2=0.1 * np.exp(-T)))
+    target = {"q1": math.pi, "q2": math.pi}
+    aboutpi = metrics.compute(_run(math.pi + 0.2 * np.exp(-T), q2=math.pi + 0.1 * np.exp(-T)),
+                              target=target)
+    assert (aboutpi["verdict"], aboutpi["fallen_at"]) == (about0["verdict"], None)
+    for key in ("settling_time", "overshoot", "iae_q1", "ultimate_bound_q1", "final_q2"):
+        assert aboutpi[key] == pytest.approx(about0[key], rel=1e-9, abs=1e-12), key
+    at_zero = metrics.compute(_run(np.zeros(len(T))), target={"q1": math.pi})
+    assert at_zero["fallen_at"] == 0.0 and at_zero["verdict"] == "diverged"
+
+
+def test_a_swing_that_never_settles_is_bounded_and_nan_diverges():
+    m = metrics.compute(_run(0.1 * np.cos(T)))
+    assert m["settling_time"] is None and m["verdict"] == "bounded"
+    q1 = 0.2 * np.exp(-T)
+    q1[5000] = np.nan
+    assert metrics.compute(_run(q1))["verdict"] == "diverged"
+    assert metrics.compute(_run(np.zeros(len(T))))["settling_time"] == 0.0
+
+
+def test_the_terminal_table():
+    """Every column shows its metric (4 significant digits) right-aligned in its width; a
+    missing metric is '-'."""
+    m = metrics.compute(_run(0.2 * np.exp(-T), u=np.sin(T), theta_hat=0.3 + 0 * T),
+                        theta_true=0.5)
+    lines = metrics.table([("sim0 adaptive", m), ("sim0 standard", {"verdict": "bounded"})])
+    head, row, empty = lines.splitlines()
+    widths = [22, 9, 9, 8, 8, 9, 8, 10, 10, 9, 9]
+    keys = [None, "verdict", "settling_time", "overshoot", "peak_u", "int_u2", "iae_q1",
+            "final_theta_hat", "theta_error", "ultimate_bound_q1", "final_q2"]
+    names = ["run", "verdict", "settle[s]", "overs[%]", "peak|u|", "int u^2", "IAE q1",
+             "theta^", "err", "bound q1", "q2(T)"]
+    assert len(head) == len(row) == len(empty) == sum(widths) + 2 * (len(widths) - 1)
+    start = 0
+    for w, key, name in zip(widths, keys, names):
+        cell, head_cell, blank = row[start:start + w], head[start:start + w], empty[start:start + w]
+        if key is None:
+            assert (cell.rstrip(), head_cell.rstrip()) == ("sim0 adaptive", name)
+        else:
+            value = m[key]
+            text = value if isinstance(value, str) else f"{value:.4g}"
+            assert (cell, head_cell) == (f"{text:>{w}}", f"{name:>{w}}"), key
+            assert blank == f"{'bounded' if key == 'verdict' else '-':>{w}}", key
+        start += w + 2
+
+
+def test_a_run_starting_at_the_target_has_no_overshoot_and_a_fixed_band():
+    """q1 = 0.05 t exp(-t) starts at 0: no overshoot (None), and the band is 1e-4 rad, left
+    for good where 0.05 t e^-t = 1e-4 (t = 8.336 s on the grid)."""
+    q1 = 0.05 * T * np.exp(-T)
+    m = metrics.compute(_run(q1))
+    assert m["overshoot"] is None
+    last_outside = np.nonzero(np.abs(q1) > 1e-4)[0][-1]
+    assert m["settling_time"] == pytest.approx(T[last_outside + 1], abs=1e-12)
+    assert 8.3 < m["settling_time"] < 8.4
+
+
+def test_settling_is_the_first_time_inside_the_band_for_good():
+    """A ramp 0.2 (1 - t/5) to 0 at t = 5: inside 2 % of 0.2 (0.004) from t = 4.9 s on, the
+    first grid point inside; the clock starts at the run's first time (shifted: 5 s)."""
+    q1 = np.clip(0.2 * (1.0 - T / 5.0), 0.0, None)
+    m = metrics.compute(_run(q1))
+    assert m["settling_time"] == pytest.approx(4.9, abs=1e-9)
+    assert m["tail_growth"] is None                                  # zero over 50-60 %
+    shifted = _run(q1)
+    shifted["time"] = T + 5.0
+    s = metrics.compute(shifted)
+    assert s["settling_time"] == pytest.approx(4.9, abs=1e-9) and s["duration"] == 10.0
+
+
+def test_the_tail_and_window_include_their_boundary_samples():
+    """The last 10 % starts at sample int(0.9 (N - 1)) and the 50-60 % window spans samples
+    int(0.5 (N - 1)) to int(0.6 (N - 1)) inclusive (N = 10001: samples 9000, 5000, 6000)."""
+    for index, key in ((9000, "ultimate_bound_q1"), (5000, "tail_growth"),
+                       (6000, "tail_growth")):
+        q1 = 0.2 * np.exp(-T)
+        q1[index] = 0.05
+        m = metrics.compute(_run(q1))
+        if key == "ultimate_bound_q1":
+            assert m[key] == 0.05
+        else:
+            assert m[key] == pytest.approx(0.2 * math.exp(-9.0) / 0.05, rel=1e-12)
+    q1 = 0.2 * np.exp(-T)
+    q1[6001] = 0.05                         # just after the window: not in it
+    assert metrics.compute(_run(q1))["tail_growth"] == pytest.approx(math.exp(-4.0), rel=1e-9)
+
+
+def test_a_late_excursion_keeps_the_run_bounded():
+    """Settled by the end but out of the band within the last 10 % (a kick at t = 9.5 s):
+    the ultimate bound exceeds the band, so the verdict is bounded, not converged."""
+    q1 = 0.2 * np.exp(-T)
+    q1[9500] = 0.05
+    m = metrics.compute(_run(q1))
+    assert m["settling_time"] == pytest.approx(9.501, abs=1e-9)
+    assert m["verdict"] == "bounded"
+
+
+def test_edges_of_the_fall():
+    """Exactly at pi/2 is still upright; a single upright sample among fallen ones is an
+    arrival and the next sample the fall; a non-finite torque alone is diverged."""
+    at_edge = metrics.compute(_run(np.full(len(T), FALLEN)))
+    assert at_edge["fallen_at"] is None
+    q1 = np.full(len(T), 3.0)
+    q1[500] = 0.0
+    m = metrics.compute(_run(q1))
+    assert m["fallen_at"] == pytest.approx(T[501], abs=1e-12)
+    u = np.zeros(len(T))
+    u[100] = np.inf
+    assert metrics.compute(_run(0.2 * np.exp(-T), u=u))["verdict"] == "diverged"
