@@ -33,9 +33,22 @@ def test_run_writes_results(tmp_path, fmu_dir, capsys):
 
 
 def test_list_names_every_shipped_scenario(capsys):
+    """One line per TOML file in cosim/scenarios/ (read from the folder, not from the code
+    that lists them), each with the scenario's system and title."""
+    import tomllib
+    from pathlib import Path
+
+    import cosim
+
+    folder = Path(cosim.__file__).resolve().parent / "scenarios"
+    files = {p.stem: tomllib.loads(p.read_text()) for p in folder.glob("*.toml")}
     assert cli.main(["list"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert lines[0].startswith("sim1") and any(line.startswith("sim2") for line in lines)
+    listed = {line.split()[0]: line for line in lines}
+    assert set(listed) == set(files) and len(lines) == len(files)
+    for name, data in files.items():
+        assert data.get("system", "iwip") == listed[name].split()[1], name
+        assert data["title"] in listed[name], name
 
 
 def test_user_toml_path_works(tmp_path, fmu_dir):

@@ -71,17 +71,42 @@ def test_passive_output_forms_agree(design):
 
 
 def test_vd_has_its_minimum_at_the_origin(design):
+    """design.Vd itself (not a copy of its formula) on a grid: the lowest value is at the
+    origin, and its Hessian there by central differences is positive definite."""
     q1 = np.linspace(-math.pi + 1e-3, math.pi - 1e-3, 401)
     q2 = np.linspace(-400, 400, 401)
-    Q1, Q2 = np.meshgrid(q1, q2)
-    V = design.a * np.cos(Q1) + 0.5 * design.K1 * (Q2 + design.gamma2 * Q1) ** 2
+    V = np.array([[design.Vd(a, b) for a in q1] for b in q2])
     i = np.unravel_index(np.argmin(V), V.shape)
-    assert abs(Q1[i]) < 0.02 and abs(Q2[i]) < 2.0
-    assert design.Vd(0, 0) == pytest.approx(V.min(), abs=1e-6)
-    H = np.array([[-design.a + design.K1 * design.gamma2 ** 2, design.K1 * design.gamma2],
-                  [design.K1 * design.gamma2, design.K1]])
-    assert np.all(np.linalg.eigvalsh(H) > 0)
+    assert abs(q1[i[1]]) < 0.02 and abs(q2[i[0]]) < 2.0
+    assert design.Vd(0, 0) <= V.min() + 1e-9
+    h = (1e-4, 1e-1)
+    def d2(i, j):
+        e = [np.eye(2)[i] * h[i], np.eye(2)[j] * h[j]]
+        f = lambda x: design.Vd(*x)                     # noqa: E731
+        return (f(e[0] + e[1]) - f(e[0] - e[1]) - f(-e[0] + e[1]) + f(-e[0] - e[1])) / (
+            4 * h[i] * h[j])
+    H = np.array([[d2(0, 0), d2(0, 1)], [d2(1, 0), d2(1, 1)]])
+    assert np.all(np.linalg.eigvalsh((H + H.T) / 2) > 0)
     assert design.dVd_dq(0.0, 0.0) == (0.0, 0.0)
+
+
+def test_potential_matching_by_finite_differences(design):
+    """G_perp grad V = G_perp Md M^-1 grad Vd (2.22b) at random states, with both gradients
+    taken by central differences of V = b g (cos q1 + 1) and of design.Vd: independent of
+    the design's own gradient formulas (a wrong sign in z = q2 + gamma2 q1 breaks it)."""
+    rng = np.random.default_rng(3)
+    (m1, m2), (_, m3) = design.Md
+    A = np.array([[m1, m2], [m2, m3]]) @ np.diag([1 / design.I1, 1 / design.I2])
+    for _ in range(20):
+        q = rng.uniform([-1.2, -300.0], [1.2, 300.0])
+        hq = np.array([1e-6, 1e-3])
+        grad_Vd = np.array([(design.Vd(*(q + hq[k] * np.eye(2)[k]))
+                             - design.Vd(*(q - hq[k] * np.eye(2)[k]))) / (2 * hq[k])
+                            for k in range(2)])
+        V = lambda q1: design.bg * (math.cos(q1) + 1)        # noqa: E731
+        grad_V = np.array([(V(q[0] + 1e-6) - V(q[0] - 1e-6)) / 2e-6, 0.0])
+        lhs, rhs = np.sum(grad_V), np.sum(A @ grad_Vd)
+        np.testing.assert_allclose(rhs, lhs, atol=1e-6 * design.bg)
 
 
 @pytest.mark.parametrize("gains, condition", [

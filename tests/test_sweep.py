@@ -1,6 +1,7 @@
 """Sweeps on a dask LocalCluster: classification on points the scenario tests establish,
 rerun skipping, errors recorded, shipped specs valid, a worker killed mid-sweep survived."""
 import json
+import math
 import os
 import signal
 import time
@@ -68,8 +69,25 @@ def test_a_failing_point_is_recorded_not_fatal(fmus):
 
 @pytest.mark.parametrize("name", ["r2_K", "D11_K", "A_K", "mc_friction", "fj_A_K", "rw_r2_K"])
 def test_shipped_specs_load(name):
+    """Each shipped spec gives the points its TOML says: the product of the grid axes'
+    lengths (every combination once), or `samples` draws inside each Monte Carlo range."""
+    import tomllib
+
+    raw = tomllib.loads((sweep.SWEEP_DIR / f"{name}.toml").read_text())
     spec = sweep.load_spec(name)
-    assert len(sweep.points(spec)) >= 18
+    pts = sweep.points(spec)
+    if raw.get("mode", "grid") == "grid":
+        axes = raw["grid"]
+        lengths = [len(a["values"]) if "values" in a else a["num"] for a in axes.values()]
+        assert len(pts) == math.prod(lengths)
+        assert len({tuple(sorted(p.items())) for p in pts}) == len(pts)
+        for key, axis in axes.items():
+            if "values" in axis:
+                assert sorted({p[key] for p in pts}) == sorted(axis["values"]), key
+    else:
+        assert len(pts) == raw["samples"]
+        for key, axis in raw["monte-carlo"].items():
+            assert all(axis["low"] <= p[key] <= axis["high"] for p in pts), key
 
 
 def test_bad_spec_names_the_culprit(tmp_path):
