@@ -13,6 +13,7 @@ stays inside: it cannot fall. :func:`level` computes ``c*`` from the controller'
 :func:`roa` runs a Monte Carlo of initial states through the FMUs on Dask
 (:mod:`cosim.sweep`) and sets each beside the certificate.
 """
+import csv
 import math
 from pathlib import Path
 
@@ -25,40 +26,42 @@ class CertificateError(ValueError):
     """A scenario the certificate cannot be computed for; the message says why."""
 
 
-def _law(scenario, run="adaptive"):
-    law, _, x0 = scenario.loop.model(scenario, run)
-    return law, tuple(x0)
+class Energy:
+    """``Hd(x) - Hd(x*)`` [J] of a scenario's controller (x = (q..., p...)), built once:
+    ``law`` (the controller object), ``x0`` (the initial state), ``eq`` (the target
+    state)."""
 
+    def __init__(self, scenario, run="adaptive"):
+        self.law, _, x0 = scenario.loop.model(scenario, run)
+        self.x0, self.eq = tuple(x0), scenario.loop.target_state()
+        self._law = self.law.model.law
+        self._H0 = self._law(0.0, *self.eq)[1]
 
-def _equilibrium(scenario, n):
-    names = scenario.loop.record["plant"][:n]
-    return tuple(float(scenario.loop.target.get(name, 0.0)) for name in names)
+    def __call__(self, x):
+        return self._law(0.0, *x)[1] - self._H0
 
 
 def energy(scenario, x, run="adaptive"):
-    """``Hd(x) - Hd(x*)`` [J] of the scenario's controller (x = (q..., p...))."""
-    law, x0 = _law(scenario, run)
-    Hd = lambda y: law.model.law(0.0, *y)[1]              # noqa: E731
-    return Hd(tuple(x)) - Hd(_equilibrium(scenario, len(x0)))
+    """``Hd(x) - Hd(x*)`` [J] of the scenario's controller (see :class:`Energy`)."""
+    return Energy(scenario, run)(tuple(x))
 
 
-def level(scenario, boundary=FALLEN_ANGLE):
+def level(scenario, boundary=FALLEN_ANGLE, E=None):
     """``c*`` [J]: the lowest ``Hd - Hd_min`` on ``|q1 - q1*| = boundary`` (p = 0 there, as
     the kinetic energy is >= 0; minimised over the other coordinates) and at the loop's rim
-    (the lowest saddle of Hd), and where each is; ``{"c_star", "boundary", "rim", "at"}``."""
+    (the lowest saddle of Hd), and where each is; ``{"c_star", "boundary", "rim", "at"}``.
+    ``E``: the scenario's :class:`Energy`, if already built."""
     from scipy.optimize import minimize
 
-    law, x0 = _law(scenario)
-    n = len(x0) // 2
-    eq = _equilibrium(scenario, len(x0))
-    Hd = lambda y: law.model.law(0.0, *y)[1]              # noqa: E731
-    H0 = Hd(eq)
+    E = E or Energy(scenario)
+    eq = E.eq
+    n = len(eq) // 2
     best, at = math.inf, None
     for side in (-1.0, 1.0):
         q1 = eq[0] + side * boundary
 
         def f(rest):
-            return Hd((q1, *rest, *(0.0,) * n)) - H0
+            return E((q1, *rest, *(0.0,) * n))
 
         start = np.array(eq[1:n], dtype=float)
         if n == 1:
@@ -72,7 +75,7 @@ def level(scenario, boundary=FALLEN_ANGLE):
             best, at = float(value), (q1, *point, *(0.0,) * n)
     rim = None
     if scenario.loop.rim is not None:
-        rim = Hd(tuple(scenario.loop.rim(scenario.loop.values(scenario, "adaptive")))) - H0
+        rim = E(tuple(scenario.loop.rim(scenario.loop.values(scenario, "adaptive"))))
     c_star = min(best, rim) if rim is not None else best
     if not c_star > 0.0:
         raise CertificateError(f"{scenario.name}: Hd - Hd_min is {c_star:.6g} J on the "
@@ -97,25 +100,20 @@ def tune(scenario, delta=None):
     term alone reaches c*: no K certifies that start), the scenario's own K, and its budget
     ``state + delta^2 / 2K`` against ``c*``.
     """
-    law, x0 = _law(scenario)
+    E = Energy(scenario)
+    law = E.law
     theta = _theta(scenario)
     if delta is None:
         delta = abs(theta - law.theta_hat)
     if not (math.isfinite(delta) and delta >= 0.0):
         raise CertificateError(f"--theta-bound {delta!r} must be a number >= 0")
-    c = level(scenario)["c_star"]
-    state = energy(scenario, x0)
+    c = level(scenario, E=E)["c_star"]
+    state = E(E.x0)
     margin = c - state
     K_min = (delta ** 2 / (2.0 * margin) if delta > 0 else 0.0) if margin > 0 else None
     budget = state + (delta ** 2 / (2.0 * law.K) if delta > 0 else 0.0)
     return {"c_star": c, "state": state, "delta": delta, "K_min": K_min, "K": law.K,
             "budget": budget, "certified": budget < c}
-
-
-def certified(scenario, x0, delta, K):
-    """Whether the initial state ``x0`` is certified under ``delta`` with gain ``K``."""
-    c = level(scenario)["c_star"]
-    return energy(scenario, x0) + delta ** 2 / (2.0 * K) < c
 
 
 def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=10.0, workers=None,
@@ -136,14 +134,14 @@ def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=10.0, workers=
         raise CertificateError(f"{scenario.name}: the parameter term Delta^2/2K = "
                                f"{parameter:.4g} J alone reaches c* = {c:.4g} J: the certified "
                                "set is empty (idapbc tune gives the K that makes room)")
-    law, x0 = _law(scenario)
-    eq = _equilibrium(scenario, len(x0))
+    E = Energy(scenario)
+    eq = E.eq
     extent = {}
     for axis in (0, 1, 2):                  # q1, q2, p1: where W = c* along the axis
         def w(v, axis=axis):
             x = list(eq)
             x[axis] = eq[axis] + v
-            return energy(scenario, x) + parameter - c
+            return E(x) + parameter - c
         hi = 1.0
         while w(hi) < 0 and hi < 1e9:
             hi *= 2.0
@@ -170,13 +168,11 @@ def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=10.0, workers=
         spec.write_text("\n".join(lines) + "\n")
         log(f"{plane}: {samples // 2} initial states, {stop:g} s each ({runtime} FMUs)")
         summary = run_sweep(str(spec), out / plane, workers=workers, runtime=runtime)
-        import csv
-
         with open(Path(summary["dir"]) / "results.csv") as f:
             for r in csv.DictReader(f):
                 x = [float(r["plant.q1_0"]), float(r.get("plant.q2_0") or 0.0),
                      float(r.get("plant.p1_0") or 0.0), 0.0]
-                w0 = energy(scenario, x) + parameter
+                w0 = E(x) + parameter
                 rows.append({"plane": plane, "q1": x[0], "q2": x[1], "p1": x[2],
                              "class": r["class"], "W0": w0, "certified": w0 < c})
     cert = [r for r in rows if r["certified"]]
@@ -192,11 +188,11 @@ def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=10.0, workers=
     write_json(out / "roa.json", result)
     with open(out / "samples.json", "w") as f:
         json.dump(rows, f)
-    _figure(scenario, rows, c, parameter, box, eq, out / "roa.png")
+    _figure(scenario, E, rows, c, parameter, box, out / "roa.png")
     return result
 
 
-def _figure(scenario, rows, c, parameter, box, eq, path):
+def _figure(scenario, E, rows, c, parameter, box, path):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -204,6 +200,7 @@ def _figure(scenario, rows, c, parameter, box, eq, path):
 
     colors = {"converged": "tab:green", "bounded": "tab:blue", "fallen": "tab:red",
               "diverged": "tab:orange", "error": "black"}
+    eq = E.eq
     fig, axes = plt.subplots(1, 2, figsize=(12, 5))
     for ax, plane, (xn, yn), (xs, ys) in (
             (axes[0], "q1p1", ("q1", "p1"), (0, 2)), (axes[1], "q1q2", ("q1", "q2"), (0, 1))):
@@ -220,7 +217,7 @@ def _figure(scenario, rows, c, parameter, box, eq, path):
             for j, xv in enumerate(gx):
                 x = list(eq)
                 x[xs], x[ys] = xv, yv
-                Z[i, j] = energy(scenario, x) + parameter
+                Z[i, j] = E(x) + parameter
         ax.contour(gx, gy, Z, levels=[c], colors="k", linewidths=1.5)
         ax.set_xlabel(f"{xn}(0)")
         ax.set_ylabel(f"{yn}(0)")

@@ -242,6 +242,10 @@ class ClosedLoop:
 
         return ensure_fmus(DEFAULT_DIRS[fmi], fmi, loop=self)
 
+    def target_state(self):
+        """The equilibrium ``(q*, p = 0)`` in the order of the plant's recorded state."""
+        return tuple(float(self.target.get(name, 0.0)) for name in self.record["plant"])
+
     def interface(self, fmus=None):
         """``{component: {name: Variable}}``: parameters and inputs from the FMUs' model
         descriptions."""

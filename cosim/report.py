@@ -64,29 +64,23 @@ class ClaimError(scenarios.ScenarioError):
 
 
 # -- analysis quantities ---------------------------------------------------------------------
-def _equilibrium(loop, x0):
-    """The target state ``(q*, p = 0)`` in the order of the plant state ``x0``."""
-    names = [f"{v}" for v in loop.record["plant"]][:len(x0)]
-    return tuple(float(loop.target.get(name, 0.0)) for name in names)
-
-
 def energy_budget(scenario):
     """Lyapunov budget of the adaptive loop (docs/design.md section 5) [J].
 
     ``W(0) - W_min = Hd(x0) - Hd(x*) + (theta_hat(0) - theta)^2 / (2K)``; the certificate
     ``W' = -Kv yd^2`` keeps the state inside the well of Hd only while this budget is below
     the well depth ``Hd(rim) - Hd(x*)`` (for the IWIP ``Vd(pi, z = 0) - Vd(0) = -2a``).
-    Computed with the controller's own (generated) Hd.
+    Computed with the controller's own (generated) Hd (:class:`cosim.certificate.Energy`).
     """
+    from .certificate import Energy
+
     loop = scenario.loop
-    values = loop.values(scenario, "adaptive")
-    law, _, x0 = loop.model(scenario, "adaptive")
-    Hd = lambda x: law.model.law(0.0, *x)[1]            # noqa: E731
-    Hd_min = Hd(_equilibrium(loop, x0))
+    E = Energy(scenario)
     theta = loop.true_theta(scenario) or 0.0
-    state = Hd(x0) - Hd_min
-    param = (law.theta_hat - theta) ** 2 / (2 * law.K)
-    well = Hd(loop.rim(values)) - Hd_min if loop.rim is not None else float("nan")
+    state = E(E.x0)
+    param = (E.law.theta_hat - theta) ** 2 / (2 * E.law.K)
+    well = (E(loop.rim(loop.values(scenario, "adaptive"))) if loop.rim is not None
+            else float("nan"))
     return {"state": state, "parameter": param, "total": state + param, "well": well}
 
 
@@ -95,8 +89,8 @@ def stalled_estimate(scenario):
     vanishes at every ``(q1*, q2, p = 0)``, so that every wheel angle is an equilibrium (for
     the IWIP's inertia regressor ``-Kp / (N1 N3)``). Both terms are linear in q2 there, so
     the quotient of their slopes (unit differences) is exact to rounding."""
-    law, _, x0 = scenario.loop.model(scenario, "adaptive")
-    x = list(_equilibrium(scenario.loop, x0))
+    law = scenario.loop.model(scenario, "adaptive")[0]
+    x = list(scenario.loop.target_state())
     slope = []
     for f in (lambda y: law.model.law(0.0, *y)[0], lambda y: law._phi(0.0, *y)):
         moved = list(x)
