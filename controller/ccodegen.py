@@ -25,7 +25,8 @@ import math
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
-from .codegen import (CodegenError, _init_program, _method_program, _prepare, _rk4_program)
+from .codegen import (CodegenError, _const_key, _init_program, _method_program, _prepare,
+                      _rk4_program)
 
 #: C keywords and names of <math.h> a symbol may not take (the generated code calls them).
 _C_RESERVED = frozenset("""auto break case char const continue default do double else enum
@@ -125,9 +126,8 @@ def _c_str(text):
 
 
 def _unpack(used, params):
-    order = {p.name: i for i, p in enumerate(params)}
-    names = sorted(used, key=lambda n: (0, order[n], 0) if n in order else (1, 0, int(n[2:])))
-    return [f"    const double {n} = self->{n};" for n in names]
+    """The method's constants as locals, in the order the Python ``__init__`` keeps them."""
+    return [f"    const double {n} = self->{n};" for n in sorted(used, key=_const_key(params))]
 
 
 def _plain_c(m, levels0, consts, printer):

@@ -132,16 +132,17 @@ def test_non_finite_input_refuses_the_step_and_state_rolls_back(gen_fmus):
 
 
 def test_committed_iwip_runtime_is_what_the_generator_writes(tmp_path):
-    """fmu_src/iwip/ (the shipped FMUs' code) equals a fresh generation from
+    """fmu_src/iwip/ (the shipped FMUs' code: Python modules, C models, FMU scripts) equals
+    a fresh generation from
     cosim/systems/iwip.toml byte for byte; after a change of the description or the
     generator, `idapbc generate iwip --out fmu_src` refreshes it."""
     from controller import system
     from cosim import generated, iwip
 
     _, files = generated.generate(system.load(iwip.SYSTEM), tmp_path)
-    fresh = [files["plant"], files["controller"],
+    fresh = [files["plant"], files["controller"], *files["c"].values(),
              *(p for models in files["scripts"].values() for p in models.values())]
-    committed = [iwip.SOURCES["plant"], iwip.SOURCES["controller"],
+    committed = [iwip.SOURCES["plant"], iwip.SOURCES["controller"], *iwip.SOURCES["c"].values(),
                  *(p for models in iwip.SOURCES["scripts"].values() for p in models.values())]
     assert [p.name for p in fresh] == [p.name for p in committed]
     for new, old in zip(fresh, committed):
