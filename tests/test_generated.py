@@ -133,9 +133,8 @@ def test_non_finite_input_refuses_the_step_and_state_rolls_back(gen_fmus):
 
 def test_committed_iwip_runtime_is_what_the_generator_writes(tmp_path):
     """fmu_src/iwip/ (the shipped FMUs' code: Python modules, C models, FMU scripts) equals
-    a fresh generation from
-    cosim/systems/iwip.toml byte for byte; after a change of the description or the
-    generator, `idapbc generate iwip --out fmu_src` refreshes it."""
+    a fresh generation from cosim/systems/iwip.toml byte for byte; after a change of the
+    description or the generator, `idapbc generate iwip --out fmu_src` refreshes it."""
     from controller import system
     from cosim import generated, iwip
 
