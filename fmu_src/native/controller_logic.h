@@ -111,7 +111,7 @@ static void law_outputs(Instance *c, const Model *model, const Data *law, double
     out[4] = r[3]; out[5] = r[4];
 }
 
-static int controller_outputs(Instance *c, double *out)
+static int logic_outputs(Instance *c, double *out)
 {
     Data *d = &c->d;
     if (d->out_valid) { memcpy(out, d->out, sizeof d->out); return 0; }
@@ -143,8 +143,6 @@ static int controller_outputs(Instance *c, double *out)
     return 0;
 }
 
-static int plant_outputs(Instance *c, double *out) { return controller_outputs(c, out); }
-
 static int logic_exit_initialization(Instance *c)
 {
     char why[MSG];
@@ -165,7 +163,6 @@ static int logic_do_step(Instance *c, double t, double h)
     in[1] = h;
     state_of(c, &d->model, d->measured, in + 2);
     for (int i = 0; i < N_X; i++) sum += in[2 + i];
-    py_g(t, 6, tt, sizeof tt);
     if (!isfinite(sum)) return refuse_inputs(c, t, d->measured ? N_X : 0, N_X);
     if (d->adaptive) {
         double inc = 0.0;
@@ -173,6 +170,7 @@ static int logic_do_step(Instance *c, double t, double h)
         model_increment(&d->model, d->phi, in, &inc);
         double next = d->theta_hat + inc;
         if (!isfinite(next)) {
+            py_g(t, 6, tt, sizeof tt);
             snprintf(m, MSG, "theta_hat would overflow at t = %s s for inputs ", tt);
             used_inputs(c, d->measured, m);
             append(m, "; step refused");

@@ -1,6 +1,6 @@
 /* A native slave that does nothing (the bench's native FMI floor): the same variables and
  * calls as the model it is built from, outputs held at zero, steps that only advance time. */
-static int plant_outputs(Instance *c, double *out)
+static int logic_outputs(Instance *c, double *out)
 {
     (void)c;
     for (int i = 0; i < N_OUTPUTS; i++) out[i] = 0.0;

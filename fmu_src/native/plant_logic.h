@@ -8,7 +8,7 @@ static void initial_state(Instance *c, double *x)
 }
 
 /* Outputs (x..., model_outputs(x)...) into out; 0, or 1 when no model can be built yet. */
-static int plant_outputs(Instance *c, double *out)
+static int logic_outputs(Instance *c, double *out)
 {
     Data *d = &c->d;
     if (d->out_valid) { memcpy(out, d->out, sizeof d->out); return 0; }

@@ -217,7 +217,7 @@ static int bad_vr(Instance *c, const char *call, unsigned vr, const char *why)
     return ST_ERROR;
 }
 
-static int plant_outputs(Instance *c, double *out);
+static int logic_outputs(Instance *c, double *out);
 
 /* Values of ``n`` variables of ``type`` ('R', 'I', 'B'): parameters and inputs as set,
  * outputs computed (once per call), the independent variable time (FMI 3.0). */
@@ -232,7 +232,7 @@ static int get_values(Instance *c, const char *call, char type, const unsigned *
         if (VAR_CAUSALITY[vr[i]] == 't') { values[i] = c->d.time; continue; }
         int j = output_index(vr[i]);
         if (j < 0) { values[i] = c->d.rv[vr[i]]; continue; }
-        if (!have_out) { plant_outputs(c, out); have_out = 1; }
+        if (!have_out) { logic_outputs(c, out); have_out = 1; }
         values[i] = out[j];
     }
     return ST_OK;
