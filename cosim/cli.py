@@ -18,9 +18,17 @@ from .master import GAUSS_SEIDEL, JACOBI, MasterError
 from .sweep import SweepError
 
 
+def _require(what, modules, extra):
+    """A :class:`UsageError` naming the extra to install when one of ``modules`` is missing
+    (checked before the command imports them, so nothing has run yet)."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UsageError(f"{what} ({' and '.join(missing)} not installed): "
+                         f'pip install -e ".[{extra}]"')
+
+
 def _cmd_design(args):
-    if importlib.util.find_spec("sympy") is None:
-        raise UsageError('the designer needs sympy: pip install -e ".[design]"')
+    _require("the designer needs sympy", ("sympy",), "design")
     from controller import symbolic, system
 
     from . import designs
@@ -41,8 +49,7 @@ def _cmd_design(args):
 
 
 def _cmd_generate(args):
-    if importlib.util.find_spec("sympy") is None:
-        raise UsageError('the generator needs sympy: pip install -e ".[design]"')
+    _require("the generator needs sympy", ("sympy",), "design")
     from controller import codegen, symbolic, system
 
     from . import designs, generated
@@ -77,9 +84,7 @@ def _cmd_tune(args):
 
 
 def _cmd_roa(args):
-    missing = [m for m in ("dask", "distributed") if importlib.util.find_spec(m) is None]
-    if missing:
-        raise UsageError('the Monte Carlo runs on dask.distributed: pip install -e ".[sweep]"')
+    _require("the Monte Carlo runs on dask.distributed", ("dask", "distributed"), "sweep")
     from .certificate import CertificateError, roa
 
     if args.samples < 2:
@@ -193,10 +198,7 @@ def _cmd_bench(args):
 
 
 def _cmd_sweep(args):
-    missing = [m for m in ("dask", "distributed") if importlib.util.find_spec(m) is None]
-    if missing:                     # dask is imported only once the sweep runs: check first
-        raise UsageError(f"sweeps need dask.distributed ({' and '.join(missing)} not "
-                         'installed): pip install -e ".[sweep]"')
+    _require("sweeps need dask.distributed", ("dask", "distributed"), "sweep")
     from .sweep import run_sweep
 
     if args.workers is not None and args.workers < 1:

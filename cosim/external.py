@@ -260,8 +260,10 @@ def container_fmu(scenario, run, fmus, out, step=None):
              for name, model in loop.components.items()}
     var = {name: {v.name: v for v in c.modelDescription.modelVariables}
            for name, c in comps.items()}
-    as_f64 = lambda v: attrs.evolve(v, type="Float64")    # noqa: E731  (fmpy 0.3.32 writes
-    connections = []                                      # the FMI 2.0 type name otherwise)
+    # fmpy 0.3.32 writes a connection's type as the component variable's (FMI 2.0 "Real"),
+    # which its container binary does not read: the connectors are given as Float64
+    as_f64 = lambda v: attrs.evolve(v, type="Float64")    # noqa: E731
+    connections = []
     for src, dst in loop.connections:
         (sc, sv), (dc, dv) = src.split(".", 1), dst.split(".", 1)
         connections.append(Connection(startElement=comps[sc], startConnectors=[

@@ -171,14 +171,13 @@ def _compile(unzip, build_dir, model):
     """fmpy's CMake project for the source FMU in ``unzip``, configured and built quietly."""
     import subprocess
 
-    from fmpy.build import create_cmake_settings
-
     import fmpy
+    from fmpy.build import create_cmake_settings
 
     build_dir.mkdir()
     options = {} if fmpy.system == "windows" else {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}
     create_cmake_settings(unzip, build_dir, cmake_options=options)    # libm: sin, cos, ...
-    source = Path(__import__("fmpy").__file__).resolve().parent / "c-code"
+    source = Path(fmpy.__file__).resolve().parent / "c-code"
     for cmd in (["cmake", "-S", str(source), "-B", str(build_dir)],
                 ["cmake", "--build", str(build_dir), "--target", "install", "--config",
                  "Release"]):
@@ -198,7 +197,7 @@ def build_native_fmu(python_fmu, loop, model, out_path, noop=False, fmi=2):
 
     from .generated import _module
 
-    if shutil.which("cmake") is None:  # noqa: SIM102
+    if shutil.which("cmake") is None:
         raise NativeBuildError("native FMUs need CMake: pip install cmake (the extra "
                                "[native]) and a C compiler (Debian: apt-get install gcc)")
     md = read_model_description(str(python_fmu))

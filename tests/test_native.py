@@ -116,8 +116,6 @@ def test_native_fmus_validate_carry_sources_and_need_no_python(native_pairs, tmp
 def test_sources_compile_elsewhere_with_fmpy(native_fmus, tmp_path):
     """A user's tool compiles the FMU from sources/ alone: fmpy's build of the extracted
     FMU (binaries removed) gives a binary that runs the same loop."""
-    from fmpy.build import build_platform_binary
-
     from cosim.native import _compile
 
     rebuilt = {}
@@ -135,7 +133,6 @@ def test_sources_compile_elsewhere_with_fmpy(native_fmus, tmp_path):
                 if f.is_file():
                     z.write(f, f.relative_to(unzip).as_posix())
         rebuilt[model] = out
-    assert build_platform_binary is not None
     s = scenarios.load("sim3")
     a, _ = simulate(s, "adaptive", native_fmus, stop=1.0)
     b, _ = simulate(s, "adaptive", rebuilt, stop=1.0)
