@@ -1,7 +1,8 @@
-"""IDA-PBC design, control laws, regressors and adaptive laws for the IWIP.
+"""IDA-PBC for the IWIP by hand (thesis 4.2-4.5), and the symbolic designer and generators.
 
-The runtime part (design, regressors, adaptive) is pure Python and runs in the FMU;
-:mod:`controller.verify` uses numpy/sympy for design verification only.
+``design``, ``regressors``, ``adaptive`` and ``verify`` are the hand derivation: the tests'
+independent reference for the code that ``symbolic``, ``codegen``, ``ccodegen`` and
+``runtime`` generate from a system description (the shipped FMUs run that generated code).
 """
 from .design import DesignError, Gains, IDAPBCDesign
 from .adaptive import AdaptiveIDAPBC

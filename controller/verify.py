@@ -1,7 +1,7 @@
 """Symbolic and numeric verification of the IDA-PBC design (not used at FMU runtime).
 
-* :func:`matching_conditions` checks (2.22a-c) symbolically with sympy, using the design's
-  numbers for M, Md, Vd, J2 = 0 and R2 = G Kv G^T.
+* :func:`potential_matching_condition` gives (2.22b) symbolically with sympy, using the
+  design's numbers for M, Md and Vd ((2.22a) and (2.22c) vanish identically here).
 * :func:`u_ida_general` evaluates the general law (2.20) to compare with the closed form (4.15).
 * :func:`phi_theta_general` evaluates ``[I_m 0](phi1 - phi2)`` of Proposition 3.2 (3.27) and
   the unmatched part ``[0 I_r](phi1 - phi2)`` of condition (3.25) for given R, dM, B.
@@ -21,31 +21,25 @@ def _matrices(design):
     return M, Md
 
 
-def matching_conditions(design):
-    """Simplified left-hand sides of (2.22a), (2.22b), (2.22c) as sympy expressions.
+def potential_matching_condition(design):
+    """Left-hand side of the potential-energy matching condition (2.22b), simplified, as a
+    sympy expression in q1, q2: ``G_perp (dV/dq - Md M^-1 dVd/dq)`` with the design's
+    floating-point numbers, so a valid design leaves a residual of rounding size.
 
-    All three are identically zero for a valid design; (2.22b) is checked with the design's
-    floating-point numbers, so a residual of rounding size (``nsimplify``-free) is returned.
+    The kinetic (2.22a) and the damping (2.22c) conditions are not returned: with M and Md
+    constant and J2 = 0 their left-hand sides vanish for every design (dM/dq = 0 and
+    G_perp G = 0), so evaluating them checks nothing.
     """
-    q1, q2, p1, p2 = sp.symbols("q1 q2 p1 p2", real=True)
-    q, p = sp.Matrix([q1, q2]), sp.Matrix([p1, p2])
-    Gs, Gp = sp.Matrix([-1, 1]), sp.Matrix([[1, 1]])
+    q1, q2 = sp.symbols("q1 q2", real=True)
+    q = sp.Matrix([q1, q2])
+    Gp = sp.Matrix([[1, 1]])
     M = sp.diag(design.I1, design.I2)
     Md = sp.Matrix(design.Md)
-    b_g = design.bg
-    V = b_g * (sp.cos(q1) + 1)
+    V = design.bg * (sp.cos(q1) + 1)
     beta = q2 + design.gamma2 * q1
     Vd = design.a * sp.cos(q1) + sp.Rational(1, 2) * design.K1 * beta ** 2
-    J2 = sp.zeros(2, 2)
-    R2 = Gs * design.Kv * Gs.T
     grad = lambda f: sp.Matrix([sp.diff(f, v) for v in q])
-    kin = (p.T * M.inv() * p)[0]
-    kin_d = (p.T * Md.inv() * p)[0]
-    c_a = Gp * (grad(kin) - Md * M.inv() * grad(kin_d) + 2 * J2 * Md.inv() * p)
-    c_b = Gp * (grad(V) - Md * M.inv() * grad(Vd))
-    J20_minus_R2 = J2 - R2
-    c_c = Gp * J20_minus_R2 * Md.inv() * p
-    return [sp.simplify(sp.expand(c[0])) for c in (c_a, c_b, c_c)]
+    return sp.simplify(sp.expand((Gp * (grad(V) - Md * M.inv() * grad(Vd)))[0]))
 
 
 def u_ida_general(design, q1, q2, p1, p2):

@@ -1,7 +1,7 @@
 """Monolithic reference solutions of the closed loop, integrated with scipy.
 
-Both call the very functions the FMUs run (for the IWIP :mod:`plant_model` and
-:mod:`controller`), which the scenario's closed loop names (``law``, ``plant``, ``rhs``,
+Both call the very functions the FMUs run (the generated modules of the system
+description), which the scenario's closed loop names (``law``, ``plant``, ``rhs``,
 ``integrator``), with the parameter values the FMUs get:
 
 * :func:`continuous`: the continuous-time closed loop ``[q, p, theta_hat]`` with

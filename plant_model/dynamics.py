@@ -29,17 +29,6 @@ def energy(x, params):
     return _Coefficients(params).energy(x)
 
 
-def step(t, x, u, h, params, max_substep=1e-3):
-    """Advance the state from ``t`` to ``t + h`` with ``u`` held constant (zero-order hold).
-
-    Classical RK4 on sub-steps no longer than ``max_substep`` [s] and no longer than
-    ``0.01 / lambda``, lambda the fastest rate of the plant (gravity or friction), so that the
-    error per step against a tight reference stays far below 1e-10 at h = 1 ms
-    (measured in tests/test_plant_model.py).
-    """
-    return Integrator(params, max_substep).step(t, x, u, h)
-
-
 class _Coefficients:
     """Constants of the right-hand side, computed once per parameter set."""
 
@@ -132,13 +121,3 @@ class Integrator:
             p1 += sixth * (f1 + 2.0 * (f2 + f3) + f4)
             p2 += sixth * (g1 + 2.0 * (g2 + g3) + g4)
         return (q1, q2, p1, p2)
-
-
-def from_physical(theta1, theta2, dtheta1, dtheta2, params):
-    """``(q1, q2, p1, p2)`` from physical angles and rates (docs/design.md section 2).
-
-    ``q1 = theta1``, ``q2 = theta1 + theta2``, ``p = M qdot`` with the inertia of ``params``
-    (a controller passes its nominal model, so with inertia uncertainty p is its estimate).
-    """
-    dq2 = dtheta1 + dtheta2
-    return (theta1, theta1 + theta2, params.I1 * dtheta1, params.I_2 * dq2)

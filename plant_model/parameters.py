@@ -2,7 +2,7 @@
 
 Coordinates follow docs/design.md section 2: ``q1 = theta1`` (pendulum angle from upright),
 ``q2 = theta1 + theta2`` (absolute wheel angle), ``p = M qdot``.
-Pure Python: this module runs inside the FMUs.
+Pure Python; the tests' hand reference for the generated IWIP plant.
 """
 from dataclasses import dataclass, fields, replace
 import math

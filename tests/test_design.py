@@ -6,11 +6,13 @@ import pytest
 import sympy as sp
 
 from controller import DesignError, Gains, IDAPBCDesign
-from controller.verify import matching_conditions, u_ida_general
+from controller.verify import potential_matching_condition, u_ida_general
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def design():
+    """A fresh design per test (cheap), so that mutation testing attributes the
+    constructor to every test that uses it."""
     return IDAPBCDesign()
 
 
@@ -21,13 +23,39 @@ def test_md_matches_design_card(design):
     assert np.all(np.linalg.eigvalsh(np.array(design.Md)) > 0)
 
 
-def test_defining_ratios(design):
-    d = design
-    np.testing.assert_allclose(d.m2 / (d.m1 + d.m2), d.gamma1 / d.bg, rtol=1e-13)
-    np.testing.assert_allclose((d.m2 + d.m3) / (d.m1 + d.m2), -d.gamma2 * d.I2 / d.I1, rtol=1e-13)
-    np.testing.assert_allclose(d.I2 * (d.m1 + d.m2) / d.det_Md, -d.K1 / d.Kp, rtol=1e-13)
-    # Kp as it comes out of energy shaping (thesis 4.2.1 with the design card's signs)
-    np.testing.assert_allclose(-d.K1 * d.det_Md / (d.I2 * (d.m1 + d.m2)), d.Kp, rtol=1e-13)
+def test_md_solves_matching_and_the_energy_shaping_law_derived_in_sympy(design):
+    """Md derived here from scratch: with constant M, Md and Vd = a cos q1 + K1/2 beta^2,
+    the matching condition (2.22b) must vanish for every q (its sin q1 and beta coefficients)
+    and the energy-shaping part of the general law (2.20), G^+ (dV/dq - Md M^-1 dVd/dq),
+    must be gamma1 sin q1 + Kp beta (4.14). sympy solves these four equations for m1, m2,
+    m3, a; the design (which uses its own closed-form ratios) must equal that solution, and
+    the passive output's K2 = -K1/Kp must come out of it (yd = G^T Md^-1 p)."""
+    m1, m2, m3, a, q1, q2 = sp.symbols("m1 m2 m3 a q1 q2", real=True)
+    I1, I2, bg = design.I1, design.I2, design.bg
+    g1, g2, Kp, K1 = design.gamma1, design.gamma2, design.Kp, design.K1
+    beta = q2 + g2 * q1
+    Vd = a * sp.cos(q1) + sp.Rational(1, 2) * K1 * beta ** 2
+    V = bg * (sp.cos(q1) + 1)
+    q = sp.Matrix([q1, q2])
+    grad = lambda f: sp.Matrix([sp.diff(f, v) for v in q])
+    Md = sp.Matrix([[m1, m2], [m2, m3]])
+    w = grad(V) - Md * sp.diag(1 / I1, 1 / I2) * grad(Vd)
+    matching = sp.expand(w[0] + w[1])                     # G_perp = [1, 1]
+    u_es = sp.expand((w[1] - w[0]) / 2)                   # G^+ = G^T / (G^T G), G = [-1, 1]
+    s_, b_ = sp.Symbol("s"), sp.Symbol("b")
+    in_sb = lambda e: sp.expand(e.subs(q2, b_ - g2 * q1).subs(sp.sin(q1), s_))
+    eqs = [in_sb(matching).coeff(s_), in_sb(matching).coeff(b_),
+           in_sb(u_es).coeff(s_) - g1, in_sb(u_es).coeff(b_) - Kp]
+    (sol,) = sp.solve(eqs, [m1, m2, m3, a], dict=True)
+    np.testing.assert_allclose([float(sol[m1]), float(sol[m2]), float(sol[m3]), float(sol[a])],
+                               [design.m1, design.m2, design.m3, design.a], rtol=1e-10)
+    Md_inv = np.linalg.inv(np.array([[float(sol[m1]), float(sol[m2])],
+                                     [float(sol[m2]), float(sol[m3])]]))
+    G = np.array([-1.0, 1.0])
+    # yd = G^T Md^-1 p = K2 (qdot2 + gamma2 qdot1) with p = M qdot
+    np.testing.assert_allclose(G @ Md_inv @ np.diag([I1, I2]), design.K2 * np.array([g2, 1.0]),
+                               rtol=1e-10)
+    np.testing.assert_allclose(design.K2, -K1 / Kp, rtol=1e-15)
 
 
 def test_gains_k1_to_k4_against_thesis(design):
@@ -43,13 +71,23 @@ def test_gains_k1_to_k4_against_thesis(design):
     assert abs(design.k3 - 22.3632) / 22.3632 < 1e-3
 
 
-def test_matching_conditions_symbolically(design):
-    a, b, c = matching_conditions(design)
-    assert a == 0 and c == 0
+def _coefficients(expr):
     q1, q2 = sp.symbols("q1 q2", real=True)
-    coeffs = [abs(float(v)) for v in sp.Poly(b.subs(sp.sin(q1), sp.Symbol("s")),
-                                              sp.Symbol("s"), q2).coeffs()]
-    assert max(coeffs, default=0.0) < 1e-12 * design.bg
+    return [abs(float(v)) for v in sp.Poly(expr.subs(sp.sin(q1), sp.Symbol("s")),
+                                            sp.Symbol("s"), q1, q2).coeffs()]
+
+
+def test_potential_matching_condition_symbolically(design):
+    """(2.22b) with the design's numbers is zero up to rounding; with m2 off by 1e-6
+    relative the same check sees a residual, so it can fail."""
+    import copy
+
+    b = potential_matching_condition(design)
+    assert max(_coefficients(b), default=0.0) < 1e-12 * design.bg
+    off = copy.copy(design)
+    off.m2 = design.m2 * (1 + 1e-6)
+    b_off = potential_matching_condition(off)
+    assert max(_coefficients(b_off)) > 1e-8 * design.bg
 
 
 def test_u_ida_equals_general_law(design):
@@ -119,3 +157,63 @@ def test_potential_matching_by_finite_differences(design):
 def test_failed_designs_are_refused_with_the_condition(gains, condition):
     with pytest.raises(DesignError, match=condition):
         IDAPBCDesign(gains=gains)
+
+
+@pytest.mark.parametrize("gains, message", [
+    (Gains(K1=float("nan")), "gain K1 = nan must be finite"),
+    (Gains(K1=0.0), r"Md is singular for these gains \(det\(Md\) = 0\)"),
+    (Gains(Kp=0.0), r"gain Kp = 0: K2 = -K1/Kp is undefined \(Kp must be > 0\)"),
+    (Gains(Kv=0.0), "damping injection fails: Kv = 0 must be > 0"),
+])
+def test_refusal_messages_name_the_gain(gains, message):
+    with pytest.raises(DesignError, match=f"^{message}$"):
+        IDAPBCDesign(gains=gains)
+
+
+def test_m1_on_the_boundary_is_refused():
+    """gamma1 = b g gives m1 = 0 exactly: Md is only semidefinite."""
+    bg = IDAPBCDesign().bg
+    with pytest.raises(DesignError, match="^Md > 0 fails: m1 = 0 <= 0$"):
+        IDAPBCDesign(gains=Gains(gamma1=bg))
+
+
+def test_an_energy_maximum_at_the_origin_is_refused_with_a_and_m1_plus_m2():
+    """gamma2 < 0 and Kp < 0 give Md > 0 but m1 + m2 > 0, so a = I1 b g/(m1 + m2) > 0 and
+    the origin is a maximum of the cos q1 part of Vd (here 0 < a < 1 J)."""
+    gains = Gains(gamma1=1.0, gamma2=-542.447, Kp=-0.001)
+    d = IDAPBCDesign(gains=gains, check=False)
+    assert 0.0 < d.a < 1.0 and d.m1 > 0 and d.det_Md > 0
+    expected = (f"argmin Vd = 0 fails: a = I1 b g/(m1+m2) = {d.a:.6g} must be < 0 "
+                f"(m1 + m2 = {d.m1 + d.m2:.6g})")
+    with pytest.raises(DesignError) as err:
+        IDAPBCDesign(gains=gains)
+    assert str(err.value) == expected
+
+
+def test_check_refuses_an_unmatched_md(design):
+    """check() evaluates (2.22b) itself: an Md off by 1e-6 relative in m2 fails it."""
+    import copy
+
+    off = copy.copy(design)
+    off.m2 = design.m2 * (1 + 1e-6)
+    with pytest.raises(DesignError, match=r"^matching condition \(2\.22b\) fails: residual "):
+        off.check()
+    assert design.check() is design
+
+
+def test_small_damping_is_accepted_and_params_are_used():
+    """Kv = 0.5 (< 1) is a valid damping; the design takes the inertia of the params given."""
+    from plant_model import IWIPParameters
+
+    assert IDAPBCDesign(gains=Gains(Kv=0.5)).Kv == 0.5
+    p = IWIPParameters(I_2=5e-4)
+    d = IDAPBCDesign(p)
+    assert d.params is p and d.I2 == 5e-4 and d.I1 == p.I1
+
+
+def test_hd_minimum_is_the_well_depth(design):
+    """Hd_min = Hd(0) = a (thesis 4.12), and Hd - Hd_min >= 0 around the origin."""
+    assert design.Hd_min() == design.Hd(0.0, 0.0, 0.0, 0.0) == design.a
+    rng = np.random.default_rng(5)
+    for x in rng.uniform([-1, -5, -0.05, -0.2], [1, 5, 0.05, 0.2], size=(50, 4)):
+        assert design.Hd(*x) > design.Hd_min()

@@ -241,11 +241,35 @@ def _simulate_ssp(package, ssv=None, stop=STOP):
 
 
 def test_master_without_initial_exchange(fmus, sim2):
-    """Our master can start like fmpy's SSP runner (inputs at their start values)."""
+    """Without the initial exchange our Jacobi master starts like fmpy's SSP runner: the
+    controller's first output comes from its inputs' start values in the model description
+    (all 0 here), so the plant's first step has u = 0, and from then on each FMU sees the
+    other's previous outputs. A direct emulation of that schedule with our plant and
+    controller functions matches it to rounding over 50 steps; with the exchange the first
+    torque is the law at x(0) instead."""
+    starts = {v.name: float(v.start) for v in read_model_description(fmus["AdaptiveIDAPBC"])
+              .modelVariables if v.causality == "input"}
+    law, plant, x = sim2.loop.model(sim2, "adaptive", fmus)
+    integ = sim2.loop.integrator(plant)
+    x_in = tuple(starts[n] for n in ("q1", "q2", "p1", "p2"))
+    q1, u = [x[0]], []
+    for k in range(50):
+        t = k * STEP
+        u.append(law.outputs(t, *x_in)[0])
+        law.advance(t, STEP, *x)
+        x_in, x = x, integ.step(t, x, u[-1], STEP)
+        q1.append(x[0])
+    u.append(law.outputs(50 * STEP, *x_in)[0])
     sim = closed_loop(sim2, "adaptive", fmus, order="jacobi")
     sim.initial_exchange = False
-    data = sim.run(0.01, STEP).merged()
-    assert data["u"][0] == 0.0 and data["u"][1] != 0.0
+    data = sim.run(50 * STEP, STEP).merged()
+    assert data["u"][0] == 0.0
+    np.testing.assert_allclose(data["u"], u, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(data["q1"], q1, rtol=1e-12, atol=1e-15)
+    law0, _, x0 = sim2.loop.model(sim2, "adaptive", fmus)
+    with_exchange = closed_loop(sim2, "adaptive", fmus, order="jacobi").run(STEP, STEP).merged()
+    assert abs(law0.outputs(0.0, *x0)[0]) > 0.1
+    np.testing.assert_allclose(with_exchange["u"][0], law0.outputs(0.0, *x0)[0], rtol=1e-12)
 
 
 # -- the package carries the scenario: tools that ignore the parameter bindings ----------------

@@ -1,5 +1,6 @@
 """plant_model: dynamics against scipy's solve_ivp, energy, parameter checks."""
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -130,3 +131,51 @@ def test_a_step_needing_too_many_substeps_is_refused():
     with pytest.raises(ValueError, match="RK4 substeps"):
         integ.step(0.0, (0.1, 0.0, 0.0, 0.0), 0.0, 1e-3)
     assert integ.max_substep * MAX_SUBSTEPS < 1e-3
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(M=0.0), "parameter M = 0.0 must be > 0"),
+    (dict(I_A=-1.0), "parameter I_A = -1.0 must be > 0"),
+    (dict(l=-0.01), "parameter l = -0.01 must be >= 0"),
+    (dict(L=-0.02), "parameter L = -0.02 must be >= 0"),
+    (dict(r1=-0.5), "friction r1 = -0.5 must be >= 0"),
+    (dict(B=float("inf")), "parameter B = inf must be finite"),
+])
+def test_refusal_messages(change, message):
+    with pytest.raises(ParameterError, match=f"^{re.escape(message)}$"):
+        IWIPParameters(**change).validate()
+
+
+def test_boundary_values_are_accepted():
+    """l = L = 0 (masses at the base) and zero friction are allowed; validate returns self."""
+    p = IWIPParameters(l=0.0, L=0.0, r1=0.0, r2=0.0)
+    assert p.validate() is p
+    assert IWIPParameters().validate() == IWIPParameters()
+
+
+@pytest.mark.parametrize("dM, ok", [
+    ((0.0, 8.0, -0.999 / 417.6e-6), False),   # (M^-1 + dM)_22 > 0 but det < 0
+    ((0.0, 8.0, 0.0), True),
+    ((-1 / 0.0436404 + 0.5, 0.0, 0.0), True),  # (M^-1 + dM)_11 = 0.5 > 0
+    ((0.0, 250.0, 0.0), False),               # a > 0, det < 0
+    ((-30.0, 0.0, 0.0), False),               # a < 0
+])
+def test_positive_definite_inverse_inertia(dM, ok):
+    """The rule on M^-1 + dM is positive definiteness (a > 0 and det > 0), checked here on
+    matrices whose definiteness is known from their entries."""
+    p = IWIPParameters(dM11=dM[0], dM12=dM[1], dM22=dM[2])
+    a, c, d = 1 / p.I1 + dM[0], dM[1], 1 / p.I_2 + dM[2]
+    assert (np.all(np.linalg.eigvalsh([[a, c], [c, d]]) > 0)) == ok
+    if ok:
+        assert p.validate() is p
+    else:
+        with pytest.raises(ParameterError, match=r"^inverse inertia M\^-1 \+ dM must be "
+                                                 r"positive definite: \[\[.*\(check dM11, dM12, dM22\)$"):
+            p.validate()
+
+
+def test_with_values_changes_only_the_named_fields():
+    p = IWIPParameters().with_values(r2=0.02, A=0.8)
+    assert (p.r2, p.A, p.m) == (0.02, 0.8, IWIPParameters().m)
+    with pytest.raises(TypeError):
+        IWIPParameters().with_values(mass=1.0)

@@ -11,8 +11,10 @@ RNG = np.random.default_rng(7)
 STATES = RNG.uniform([-1, -100, -0.1, -0.3], [1, 100, 0.1, 0.3], size=(40, 4))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def design():
+    """A fresh design per test (cheap), so that mutation testing attributes the
+    constructor to every test that uses it."""
     return IDAPBCDesign()
 
 
@@ -37,11 +39,17 @@ def test_inertia_regressor_from_general_formula(design, D11):
 
 
 def test_closed_form_constants(design):
-    """N1 N2 and N1 N3 from thesis 4.5 equal the general formula's coefficients."""
-    d = design
-    m12, m23 = d.m1 + d.m2, d.m2 + d.m3
-    np.testing.assert_allclose(d.N1 * d.N2, d.det_Md * d.I1 * d.bg / (m23 * m12), rtol=1e-13)
-    np.testing.assert_allclose(d.N1 * d.N3, d.det_Md * d.K1 * (d.gamma2 - d.c) / m23, rtol=1e-13)
+    """N1 N2 and N1 N3 of thesis 4.5 are the sin q1 and beta coefficients of the general
+    formula (3.27): at p = 0 its matched part is D11 N1 (N2 sin q1 - N3 beta), read off at
+    (q1, beta) = (pi/2, 0) and (0, 1)."""
+    d, D11 = design, 15.0
+    dM = d.structured_dM(D11)
+    sin_part, _ = phi_theta_general(d, math.pi / 2, -d.gamma2 * math.pi / 2, 0.0, 0.0, dM=dM)
+    beta_part, _ = phi_theta_general(d, 0.0, 1.0, 0.0, 0.0, dM=dM)
+    np.testing.assert_allclose(sin_part / D11, d.N1 * d.N2, rtol=1e-10)
+    np.testing.assert_allclose(-beta_part / D11, d.N1 * d.N3, rtol=1e-10)
+    # the stalled estimate theta* = -Kp/(N1 N3) of simulations 7-11 follows from them
+    np.testing.assert_allclose(-d.Kp / (d.N1 * d.N3), -22.906, atol=1e-3)
 
 
 def test_conditions_that_the_thesis_says_fail(design):
@@ -57,14 +65,62 @@ def test_conditions_that_the_thesis_says_fail(design):
     assert abs(un_dm) > 1e-6
 
 
-def test_input_disturbance_regressor_and_exact_step_integral(design):
-    w, t, h = 1.3, 2.0, 1e-3
-    assert regressors.phi(regressors.INPUT_DISTURBANCE, t, 0, 0, 0, 0, design, w) == math.sin(w * t)
-    exact = (math.cos(w * t) - math.cos(w * (t + h))) / w
-    assert regressors.phi_integral(regressors.INPUT_DISTURBANCE, t, h, 0, 0, 0, 0, design, w) \
-        == pytest.approx(exact, rel=1e-15)
+@pytest.mark.parametrize("code", [regressors.NONE, regressors.INPUT_DISTURBANCE,
+                                  regressors.WHEEL_FRICTION, regressors.INERTIA])
+@pytest.mark.parametrize("w, t, h", [(1.3, 2.0, 1e-3), (1.3, 2.0, 0.7), (25.0, 0.1, 0.3),
+                                     (0.0, 1.0, 0.5)])
+def test_step_integral_equals_quadrature(design, code, w, t, h):
+    """phi_integral is int_t^{t+h} Phi dt with the state held (ZOH), checked by adaptive
+    quadrature (scipy.integrate.quad) of phi itself over the step, including steps over many
+    periods of sin(w t) and w = 0."""
+    from scipy.integrate import quad
+
+    x = (0.2, -3.0, 0.011, -0.04)
+    expected, _ = quad(lambda s: regressors.phi(code, s, *x, design, w), t, t + h,
+                       epsabs=1e-14, epsrel=1e-12, limit=200)
+    got = regressors.phi_integral(code, t, h, *x, design, w)
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-13)
+
+
+def test_regressor_values_at_known_states(design):
+    """sin(w t) at w t = pi/6 is 1/2; the friction regressor is qdot1 - qdot2 for p = M qdot;
+    the inertia regressor at q = 0 is 0 and at beta = 0 is N1 N2 sin q1."""
+    d = design
+    np.testing.assert_allclose(
+        regressors.phi(regressors.INPUT_DISTURBANCE, math.pi / 6 / 2.0, 0, 0, 0, 0, d, 2.0), 0.5,
+        rtol=1e-15)
+    qd1, qd2 = 0.3, -7.0
+    np.testing.assert_allclose(regressors.phi(regressors.WHEEL_FRICTION, 0.0, 0.0, 0.0,
+                                              d.I1 * qd1, d.I2 * qd2, d), qd1 - qd2, rtol=1e-14)
+    assert regressors.phi(regressors.INERTIA, 0.0, 0.0, 0.0, 0.0, 0.0, d) == 0.0
+    np.testing.assert_allclose(regressors.phi(regressors.INERTIA, 0.0, 0.4, -0.4 * d.gamma2,
+                                              0.0, 0.0, d), d.N1 * d.N2 * math.sin(0.4),
+                               rtol=1e-9)
+    assert regressors.phi(regressors.NONE, 1.0, 0.4, 1.0, 1.0, 1.0, d) == 0.0
 
 
 def test_unknown_code_is_refused():
     with pytest.raises(ValueError, match="phi = 7"):
         regressors.check_code(7)
+
+
+def test_friction_acts_on_the_true_velocities_under_inertia_uncertainty(design):
+    """With both wheel friction r2 and a structured dM, the matched part of (3.27) is
+    D11 Phi_inertia + r2 (qdot1 - qdot2), where qdot = (M^-1 + dM) p are the plant's true
+    velocities (friction acts on them, whatever the controller's model)."""
+    D11, r2 = 15.0, 0.02
+    dM = design.structured_dM(D11)
+    Minv_true = np.diag([1 / design.I1, 1 / design.I2]) + np.array([[dM[0], dM[1]],
+                                                                    [dM[1], dM[2]]])
+    for x in STATES[:10]:
+        matched, _ = phi_theta_general(design, *x, r2=r2, dM=dM)
+        qd = Minv_true @ x[2:]
+        expected = D11 * regressors.phi(regressors.INERTIA, 0.0, *x, design) + r2 * (qd[0] - qd[1])
+        np.testing.assert_allclose(matched, expected, rtol=1e-10, atol=1e-14)
+
+
+def test_unknown_code_message_lists_the_codes():
+    with pytest.raises(ValueError, match=r"^phi = 7 is not a regressor code \(0 none, 1 sin\(w t\), "
+                                         r"2 wheel friction, 3 inertia\)$"):
+        regressors.check_code(7)
+    assert regressors.check_code(2) == 2

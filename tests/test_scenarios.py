@@ -49,11 +49,23 @@ def test_every_scenario_file_loads_with_the_thesis_values():
 
 
 def test_structured_dM_from_D11():
+    """sim6's plant perturbation is the one Prop. 3.2 needs for the inertia regressor: fed to
+    the general formula (3.25, 3.27) at random states, its unmatched part vanishes and its
+    matched part is D11 Phi with D11 = 15 (a dM12 or dM22 off by a sign or a factor leaves an
+    unmatched part; see test_regressors for the unstructured case)."""
+    from controller import regressors
+    from controller.verify import phi_theta_general
+
     s = scenarios.load("sim6")
     d = hand_iwip.scenario_design(s, "adaptive")
     p = s.loop.parameters(s, "adaptive")["plant"]
-    np.testing.assert_allclose([p["dM11"], p["dM12"], p["dM22"]],
-                               [15.0, -15.0 * d.c, 15.0 * d.c ** 2], rtol=1e-15)
+    dM = (p["dM11"], p["dM12"], p["dM22"])
+    rng = np.random.default_rng(3)
+    for x in rng.uniform([-1, -100, -0.1, -0.3], [1, 100, 0.1, 0.3], size=(20, 4)):
+        matched, unmatched = phi_theta_general(d, *x, dM=dM)
+        phi = regressors.phi(regressors.INERTIA, 0.0, *x, d)
+        np.testing.assert_allclose(matched, 15.0 * phi, rtol=1e-10, atol=1e-13)
+        assert abs(unmatched) < 1e-12 * (abs(matched) + 1e-3)
     # perturbed inertia (M^-1 + dM)^-1; the thesis prints [[0.0264, -1.8e-5], [., 0.0004]]
     Mt = np.linalg.inv(np.diag([1 / d.I1, 1 / d.I2]) + np.array([[p["dM11"], p["dM12"]],
                                                                   [p["dM12"], p["dM22"]]]))
@@ -99,10 +111,13 @@ def test_energy_certificate_in_continuous_time(name):
 
 
 def test_sim3_both_converge_adaptive_faster(measure):
+    """Measured (h = 1 ms, 2 % band): standard settles in 10.291 s, adaptive in 6.804 s;
+    theta_hat ends at 4.439e-4 against r2 = 1.2e-3 (it need not converge, thesis 3.2)."""
     std, ada = measure("sim3", "standard"), measure("sim3", "adaptive")
     assert std["verdict"] == ada["verdict"] == "converged"
-    assert ada["settling_time"] < std["settling_time"]       # measured 6.8 s vs 10.3 s
-    assert abs(ada["theta_error"]) > 1e-4                     # theta_hat does not reach r2
+    assert std["settling_time"] == pytest.approx(10.291, rel=0.02)
+    assert ada["settling_time"] == pytest.approx(6.804, rel=0.02)
+    assert ada["final_theta_hat"] == pytest.approx(4.439e-4, rel=0.02)
 
 
 def test_sim5_both_fall_not_as_in_the_thesis(measure):
@@ -110,23 +125,35 @@ def test_sim5_both_fall_not_as_in_the_thesis(measure):
     the standard at 0.637 s and the adaptive at 0.669 s; the Lyapunov budget explains it."""
     std, ada = measure("sim5", "standard"), measure("sim5", "adaptive")
     assert std["verdict"] == ada["verdict"] == "diverged"
-    assert 0.5 < std["fallen_at"] < ada["fallen_at"] < 1.0
+    assert std["fallen_at"] == pytest.approx(0.637, abs=0.005)
+    assert ada["fallen_at"] == pytest.approx(0.669, abs=0.005)
     b = energy_budget(scenarios.load("sim5"))
     assert b["parameter"] > b["well"] > energy_budget(scenarios.load("sim3"))["total"]
 
 
 def test_sim6_both_converge_adaptive_faster_smoother_than_nominal(measure):
+    """Measured: standard settles in 3.601 s with 21.83 % overshoot (sim1: 2.882 s, 29.75 %),
+    adaptive in 3.055 s; theta_hat ends at -5.759, far from D11 = 15."""
     std, ada = measure("sim6", "standard"), measure("sim6", "adaptive")
+    nominal = measure("sim1", "standard")
     assert std["verdict"] == ada["verdict"] == "converged"
-    assert ada["settling_time"] < std["settling_time"]       # measured 3.06 s vs 3.60 s
-    assert std["overshoot"] < measure("sim1", "standard")["overshoot"]
-    assert abs(ada["theta_error"]) > 1.0                      # estimate far from D11 = 15
+    assert std["settling_time"] == pytest.approx(3.601, rel=0.02)
+    assert ada["settling_time"] == pytest.approx(3.055, rel=0.02)
+    assert std["overshoot"] == pytest.approx(21.83, abs=0.3)
+    assert nominal["overshoot"] == pytest.approx(29.75, abs=0.3)
+    assert nominal["settling_time"] == pytest.approx(2.882, rel=0.02)
+    assert ada["final_theta_hat"] == pytest.approx(-5.759, rel=0.02)
 
 
 def test_sim11_large_K_worse_than_sim6(measure):
+    """Measured: K = 7.08e4 settles in 12.014 s (sim6, K = 7.08e3: 3.055 s), with 64.7 %
+    overshoot; the estimate stalls at theta* and q2 at 192.7 rad."""
     ada, ref = measure("sim11", "adaptive"), measure("sim6", "adaptive")
     assert ada["verdict"] == "converged"
-    assert ada["settling_time"] > 2 * ref["settling_time"]    # measured 12.0 s vs 3.06 s
+    assert ada["settling_time"] == pytest.approx(12.014, rel=0.02)
+    assert ref["settling_time"] == pytest.approx(3.055, rel=0.02)
+    assert ada["overshoot"] == pytest.approx(64.69, abs=0.5)
+    assert ada["final_q2"] == pytest.approx(192.73, rel=0.02)
     assert ada["final_theta_hat"] == pytest.approx(stalled_estimate(scenarios.load("sim11")),
                                                    abs=1e-3)
 
@@ -147,26 +174,40 @@ def test_stalled_estimate_makes_every_wheel_angle_an_equilibrium():
 
 @pytest.mark.slow
 def test_sim4_adaptive_converges_standard_falls(measure):
+    """Measured: the standard law falls at 48.238 s; the adaptive settles in 7.116 s with
+    theta_hat -> 1.082e-3 (r2 = 1.7e-3)."""
     std, ada = measure("sim4", "standard"), measure("sim4", "adaptive")
     assert ada["verdict"] == "converged"
-    assert std["verdict"] == "diverged" and 40.0 < std["fallen_at"] < 60.0   # measured 48.5 s
+    assert ada["settling_time"] == pytest.approx(7.116, rel=0.02)
+    assert ada["final_theta_hat"] == pytest.approx(1.082e-3, rel=0.02)
+    assert std["verdict"] == "diverged"
+    assert std["fallen_at"] == pytest.approx(48.238, abs=0.5)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["sim7", "sim10"])
 def test_sim7_sim10_adaptive_slower_than_standard(measure, name):
+    """Measured: the standard law settles in 7.462 s; the adaptive in 56.245 s (sim7,
+    K = 7.08e3) and 108.424 s (sim10, K = 7.08e4), q2 stalling at 118.39 / 138.90 rad."""
+    settle, q2 = {"sim7": (56.245, 118.39), "sim10": (108.424, 138.90)}[name]
     std, ada = measure(name, "standard"), measure(name, "adaptive")
     assert std["verdict"] == ada["verdict"] == "converged"
-    assert ada["settling_time"] > 5 * std["settling_time"]   # 56 s / 108 s vs 7.5 s
+    assert std["settling_time"] == pytest.approx(7.462, rel=0.02)
+    assert ada["settling_time"] == pytest.approx(settle, rel=0.02)
+    assert ada["final_q2"] == pytest.approx(q2, rel=0.02)
     assert ada["final_theta_hat"] == pytest.approx(stalled_estimate(scenarios.load(name)),
                                                    abs=1e-3)
-    assert abs(ada["final_q2"]) > 50.0                        # q2 stalls away from 0
 
 
 @pytest.mark.slow
 def test_sim8_worse_and_sim9_better_than_sim7(measure):
-    ref = measure("sim7", "adaptive")
-    assert measure("sim8", "adaptive")["settling_time"] > ref["settling_time"]
+    """Measured against sim7's 56.245 s: theta_hat(0) = -25 settles in 88.316 s with peak
+    |u| 0.577 N.m, theta_hat(0) = 25 in 14.017 s with peak |u| 2.097 N.m (standard 1.337)."""
+    ref, sim8 = measure("sim7", "adaptive"), measure("sim8", "adaptive")
     sim9 = measure("sim9", "adaptive")
-    assert sim9["settling_time"] < ref["settling_time"]
-    assert sim9["peak_u"] > 1.5 * measure("sim9", "standard")["peak_u"]   # 2.10 vs 1.34 N.m
+    assert ref["settling_time"] < sim8["settling_time"]
+    assert sim8["settling_time"] == pytest.approx(88.316, rel=0.02)
+    assert sim8["peak_u"] == pytest.approx(0.577, rel=0.02)
+    assert sim9["settling_time"] == pytest.approx(14.017, rel=0.02)
+    assert sim9["peak_u"] == pytest.approx(2.097, rel=0.02)
+    assert measure("sim9", "standard")["peak_u"] == pytest.approx(1.337, rel=0.02)
