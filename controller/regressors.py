@@ -32,9 +32,8 @@ def phi(code, t, q1, q2, p1, p2, design, w=1.0):
         return p1 / design.I1 - p2 / design.I2
     if code == INERTIA:
         return design.N1 * (design.N2 * math.sin(q1) - design.N3 * design.beta(q1, q2))
-    if code == NONE:
-        return 0.0
-    raise ValueError(check_code(code))
+    check_code(code)
+    return 0.0                                    # NONE
 
 
 def phi_integral(code, t, h, q1, q2, p1, p2, design, w=1.0):

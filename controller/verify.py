@@ -35,11 +35,11 @@ def potential_matching_condition(design):
     Gp = sp.Matrix([[1, 1]])
     M = sp.diag(design.I1, design.I2)
     Md = sp.Matrix(design.Md)
-    V = design.bg * (sp.cos(q1) + 1)
+    dV = sp.Matrix([-design.bg * sp.sin(q1), 0])        # V = b g (cos q1 + 1)
     beta = q2 + design.gamma2 * q1
     Vd = design.a * sp.cos(q1) + sp.Rational(1, 2) * design.K1 * beta ** 2
     grad = lambda f: sp.Matrix([sp.diff(f, v) for v in q])
-    return sp.simplify(sp.expand((Gp * (grad(V) - Md * M.inv() * grad(Vd)))[0]))
+    return sp.simplify(sp.expand((Gp * (dV - Md * M.inv() * grad(Vd)))[0]))
 
 
 def u_ida_general(design, q1, q2, p1, p2):
@@ -49,7 +49,7 @@ def u_ida_general(design, q1, q2, p1, p2):
     dH_dq = np.array([-design.bg * np.sin(q1), 0.0])
     dHd_dq = np.array(design.dVd_dq(q1, q2))
     dHd_dp = np.linalg.solve(Md, p)
-    R2 = design.Kv * np.outer(G, G)
+    R2 = np.outer(G, G) * design.Kv
     w = dH_dq - Md @ np.linalg.solve(M, dHd_dq) - R2 @ dHd_dp
     return float(G @ w / (G @ G))
 

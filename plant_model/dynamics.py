@@ -90,10 +90,7 @@ class Integrator:
         q1, q2, p1, p2 = x
         for i in range(n):
             ti = t + i * dt
-            if A:
-                s0, sm, s1 = sin(w * ti), sin(w * (ti + half)), sin(w * (ti + dt))
-            else:
-                s0 = sm = s1 = 0.0
+            s0, sm, s1 = sin(w * ti), sin(w * (ti + half)), sin(w * (ti + dt))
             # stage 1
             v1 = a * p1 + c * p2; v2 = c * p1 + d * p2
             fr = r2 * (v1 - v2); tau = u + A * s0

@@ -50,8 +50,9 @@ def test_control_and_rate_equal_the_general_formulas(design, code):
                                    rtol=1e-9, atol=1e-15)
 
 
-def test_outputs_carry_the_estimate_energy_and_passive_output(design):
-    law = AdaptiveIDAPBC(design, phi=regressors.WHEEL_FRICTION, K=2.0, theta_hat_0=0.25)
+@pytest.mark.parametrize("code", [regressors.INPUT_DISTURBANCE, regressors.WHEEL_FRICTION])
+def test_outputs_carry_the_estimate_energy_and_passive_output(design, code):
+    law = AdaptiveIDAPBC(design, phi=code, K=2.0, theta_hat_0=0.25, w=3.0)
     x = STATES[3]
     u, u_ida, u_adapt, theta_hat, Hd, yd = law.outputs(1.5, *x)
     Md_inv = np.linalg.inv(np.array(design.Md))
@@ -62,9 +63,19 @@ def test_outputs_carry_the_estimate_energy_and_passive_output(design):
     np.testing.assert_allclose(Hd, Hd_ref, rtol=1e-12)
     np.testing.assert_allclose(yd, _yd(design, *p), rtol=1e-12)
     assert (u, u_ida, u_adapt) == law.control(1.5, *x, 0.25)
+    np.testing.assert_allclose(u_adapt, -0.25 * _phi_general(design, code, 1.5, x, 3.0),
+                               rtol=1e-9)
 
 
-@pytest.mark.parametrize("code", [regressors.INPUT_DISTURBANCE, regressors.INERTIA])
+def test_defaults_are_the_documented_ones(design):
+    """K = 1, theta_hat(0) = 0, w = 1 rad/s, phi = none."""
+    law = AdaptiveIDAPBC(design, phi=regressors.INPUT_DISTURBANCE)
+    assert (law.K, law.theta_hat, law.w) == (1.0, 0.0, 1.0)
+    assert AdaptiveIDAPBC(design).phi == regressors.NONE
+
+
+@pytest.mark.parametrize("code", [regressors.INPUT_DISTURBANCE, regressors.WHEEL_FRICTION,
+                                  regressors.INERTIA])
 def test_advance_integrates_the_adaptation_law_over_the_step(design, code):
     """With the state held over [t, t + h], theta_hat(t + h) - theta_hat(t) is the
     integral of K Phi yd (quadrature), here over a step of 0.4 s and several steps."""

@@ -217,3 +217,13 @@ def test_hd_minimum_is_the_well_depth(design):
     rng = np.random.default_rng(5)
     for x in rng.uniform([-1, -5, -0.05, -0.2], [1, 5, 0.05, 0.2], size=(50, 4)):
         assert design.Hd(*x) > design.Hd_min()
+
+
+def test_check_refuses_a_zero_k1():
+    """K1 = 0 leaves (2.22b) satisfied but Vd without a minimum in beta."""
+    import copy
+
+    off = copy.copy(IDAPBCDesign())
+    off.K1 = 0.0
+    with pytest.raises(DesignError, match="^argmin Vd = 0 fails: K1 = 0 must be > 0$"):
+        off.check()

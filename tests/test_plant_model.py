@@ -159,6 +159,7 @@ def test_boundary_values_are_accepted():
     ((-1 / 0.0436404 + 0.5, 0.0, 0.0), True),  # (M^-1 + dM)_11 = 0.5 > 0
     ((0.0, 250.0, 0.0), False),               # a > 0, det < 0
     ((-30.0, 0.0, 0.0), False),               # a < 0
+    ((-1 / 0.0436404 + 0.5, 0.0, -1 / 417.6e-6 + 1.0), True),   # det = 0.5 < 1
 ])
 def test_positive_definite_inverse_inertia(dM, ok):
     """The rule on M^-1 + dM is positive definiteness (a > 0 and det > 0), checked here on
@@ -179,3 +180,15 @@ def test_with_values_changes_only_the_named_fields():
     assert (p.r2, p.A, p.m) == (0.02, 0.8, IWIPParameters().m)
     with pytest.raises(TypeError):
         IWIPParameters().with_values(mass=1.0)
+
+
+def test_substep_is_a_hundredth_of_the_pendulum_time_constant():
+    """Without friction the fastest rate is the linearised pendulum's sqrt(b g / I1): the
+    substep is 0.01 / rate when that is below the cap (here a weak pendulum, rate 0.86 /s,
+    under a cap of 0.1 s), and the cap when gravity vanishes (l = L = 0)."""
+    weak = IWIPParameters(l=0.0, L=0.01)
+    rate = math.sqrt(weak.b * weak.g / weak.I1)
+    assert 0.0 < rate < 1.0
+    np.testing.assert_allclose(Integrator(weak, max_substep=0.1).max_substep, 0.01 / rate,
+                               rtol=1e-12)
+    assert Integrator(IWIPParameters(l=0.0, L=0.0), max_substep=0.1).max_substep == 0.1

@@ -124,3 +124,11 @@ def test_unknown_code_message_lists_the_codes():
                                          r"2 wheel friction, 3 inertia\)$"):
         regressors.check_code(7)
     assert regressors.check_code(2) == 2
+
+
+def test_default_frequency_is_1_rad_per_s(design):
+    t, h = 0.7, 0.2
+    assert regressors.phi(regressors.INPUT_DISTURBANCE, t, 0, 0, 0, 0, design) == math.sin(t)
+    np.testing.assert_allclose(
+        regressors.phi_integral(regressors.INPUT_DISTURBANCE, t, h, 0, 0, 0, 0, design),
+        math.cos(t) - math.cos(t + h), rtol=1e-15)
