@@ -164,9 +164,9 @@ class _Printer(PythonCodePrinter):
         self.used.add(name)
         return f"_{name}" if self.aliases else fqn
 
-    def doprint(self, expr, assign_to=None):
+    def doprint(self, expr):
         try:
-            return super().doprint(expr, assign_to)
+            return super().doprint(expr)
         except NotImplementedError as exc:      # strict: PrintMethodNotImplementedError
             raise CodegenError(f"cannot write {expr} as plain Python: {exc}") from None
 

@@ -532,3 +532,53 @@ def test_bench_step_runs(state_arg):
     out = bench_step(repeat=1, number=5, state_arg=state_arg)
     assert set(out) >= {"generated", "hand", "ratio"}
     assert all(v > 0.0 and math.isfinite(v) for v in out.values())
+
+
+_t, _x, _y, _k = sp.symbols("t x y k")
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: codegen.method("f", (_x,), []), "method f: no outputs"),
+    (lambda: codegen.rk4_step_method(_t, (), (), []), "method step: no states"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], max_substep=0.0),
+     "method step: max_substep = 0.0 must be > 0"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], max_substep="1"),
+     "method step: max_substep = '1' must be > 0"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], max_substeps=0),
+     "method step: max_substeps = 0 must be an integer >= 1"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], max_substeps=2.0),
+     "method step: max_substeps = 2.0 must be an integer >= 1"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], rate_factor=0.0),
+     "method step: rate_factor = 0.0 must be > 0"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], rate_factor=None),
+     "method step: rate_factor = None must be > 0"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], step_size="1h"),
+     "method step: step_size '1h' is not an identifier"),
+    (lambda: codegen.rk4_step_method(_t, (_x,), (), [_x], state_arg=3),
+     "method step: state_arg 3 is not an identifier"),
+    (lambda: codegen.python_class("C", [sp.Symbol("lambda")], [codegen.method("f", (_x,), [_x])]),
+     "parameter 'lambda' is not a Python identifier"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (1,), [_x])]),
+     "argument of f 1 is not a sympy Symbol"),
+    (lambda: codegen.python_class("C", [_k, _k], [codegen.method("f", (_x,), [_x])]),
+     "parameter names repeat: ['k', 'k']"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("k", (_x,), [_x])]),
+     "method 'k' clashes with a parameter, constant or method"),
+    (lambda: codegen.python_class("C", [_k], [codegen.rk4_step_method(_t, (_x,), (), [_x]),
+                                               codegen.rk4_step_method(_t, (_y,), (), [_y],
+                                                                       name="step2")]),
+     "at most one RK4 method per class (they share max_substep)"),
+])
+def test_refusals_name_the_culprit_in_full(build, message):
+    with pytest.raises(codegen.CodegenError) as err:
+        build()
+    assert str(err.value) == message
+
+
+def test_rk4_defaults_are_the_documented_ones():
+    """name step, step size h, max_substep 1e-3 s, rate_factor 0.01, MAX_SUBSTEPS substeps."""
+    m = codegen.rk4_step_method(_t, (_x,), (), [-_x], rate=_k)
+    assert (m.name, m.step_size, m.max_substep, m.rate_factor, m.max_substeps, m.state_arg) \
+        == ("step", "h", 1e-3, 0.01, codegen.MAX_SUBSTEPS, None)
+    assert m.rate == _k and codegen.rk4_step_method(_t, (_x,), (), [-_x]).rate is None
+    assert codegen.method("f", (_x,), [_x]).doc == ""

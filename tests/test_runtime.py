@@ -1,0 +1,41 @@
+"""controller.runtime: the helpers that name and document the generated FMUs (the generated
+code itself is checked against the hand derivation in test_generated and test_systems)."""
+from pathlib import Path
+
+import pytest
+
+from controller import codegen, runtime, system
+from fmu_src.fmu_common import UNITS
+
+SYSTEMS = Path(__file__).resolve().parents[1] / "cosim" / "systems"
+
+
+@pytest.mark.parametrize("name, prefix", [
+    ("flexible_joint", "FlexibleJoint"), ("reaction-wheel", "ReactionWheel"),
+    ("iwip", "Iwip"), ("a_bc_d", "ABcD"), ("x2y", "X2y"),
+])
+def test_class_prefix(name, prefix):
+    assert runtime.class_prefix(name) == prefix
+
+
+def test_model_names_come_from_the_fmus_table_or_the_system_name():
+    assert runtime.model_names(system.load(SYSTEMS / "iwip.toml")) == ("IWIPPlant",
+                                                                       "AdaptiveIDAPBC")
+    assert runtime.model_names(system.load(SYSTEMS / "flexible_joint.toml")) == (
+        "FlexibleJointPlant", "FlexibleJointIDAPBC")
+
+
+def test_origin_is_relative_inside_the_project_and_absolute_outside(tmp_path):
+    assert runtime.origin(system.load(SYSTEMS / "iwip.toml")) == "cosim/systems/iwip.toml"
+    outside = tmp_path / "plant.toml"
+    outside.write_bytes((SYSTEMS / "flexible_joint.toml").read_bytes())
+    assert runtime.origin(system.load(outside)) == str(outside)
+
+
+def test_an_unknown_unit_is_refused_with_the_known_ones():
+    assert runtime._unit("", "[parameters] x") is None and runtime._unit(None, "w") is None
+    assert runtime._unit("N.m", "[parameters] x") == "N.m"
+    with pytest.raises(codegen.CodegenError) as err:
+        runtime._unit("furlong", "[parameters] x")
+    assert str(err.value) == (f"[parameters] x: unit 'furlong' has no definition (known: "
+                              f"{', '.join(sorted(UNITS))})")
