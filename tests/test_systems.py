@@ -339,3 +339,18 @@ def test_misspelt_keys_and_clashing_names_are_refused(changes, words):
     with pytest.raises(system.DescriptionError) as err:
         system.from_dict(_fj(**changes), "<typo>")
     assert words in str(err.value)
+
+
+@pytest.mark.parametrize("key, where", [("parameters.J_l.unit", "[parameters] J_l"),
+                                        ("design.gains.kappa.unit", "[design.gains] kappa")])
+def test_an_unknown_unit_is_named_where_it_is_written(key, where):
+    """The generators refuse a unit the FMUs cannot declare, naming the table and name."""
+    from controller import codegen, runtime
+    from fmu_src.fmu_common import UNITS
+
+    d = symbolic.design(system.from_dict(_fj(**{key: "furlong"}), "<unit>"))
+    build = runtime.plant_module if where.startswith("[parameters]") else runtime.controller_module
+    with pytest.raises(codegen.CodegenError) as err:
+        build(d)
+    assert str(err.value) == (f"{where}: unit 'furlong' has no definition (known: "
+                              f"{', '.join(sorted(UNITS))})")
