@@ -125,15 +125,6 @@ class SystemDescription:
     def n(self):
         return len(self.q)
 
-    def symbols(self):
-        """``{name: symbol}`` of everything an expression of the description may name."""
-        out = {q.name: q for q in self.q + self.p}
-        out.update({k: v.symbol for k, v in self.parameters.items()})
-        out.update({s.name: s for s in self.derived})
-        out.update({k: v.symbol for k, v in self.gains.items()})
-        out.update({s.name: s for s in self.design_derived})
-        return out
-
 
 class _Reader:
     def __init__(self, path, data):
