@@ -37,11 +37,17 @@ floor fmod isfinite NAN INFINITY M_PI self in out Model""".split())
 
 
 class _CPrinter(C99CodePrinter):
-    """C99 printer: math.h only, floats by ``repr``, ``x**2`` of a symbol as ``(x*x)`` (as the
-    Python printer writes it); an expression it cannot print is an error."""
+    """C99 printer: math.h only (no M_PI: it is POSIX, not C99), floats and the constants pi
+    and e by ``repr``, ``x**2`` of a symbol as ``(x*x)`` (as the Python printer writes it);
+    an expression it cannot print is an error."""
 
     def __init__(self):
-        super().__init__({"strict": True})
+        super().__init__({"strict": True, "math_macros": {}})   # M_PI, M_SQRT2 are not C99
+
+    def _print_NumberSymbol(self, expr):
+        return repr(float(expr))        # pi, E as the doubles Python's math.pi, math.e hold
+
+    _print_Pi = _print_Exp1 = _print_NumberSymbol
 
     def _print_Float(self, expr):
         value = float(expr)

@@ -39,3 +39,25 @@ def test_an_unknown_unit_is_refused_with_the_known_ones():
         runtime._unit("furlong", "[parameters] x")
     assert str(err.value) == (f"[parameters] x: unit 'furlong' has no definition (known: "
                               f"{', '.join(sorted(UNITS))})")
+
+
+@pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="no C compiler")
+@pytest.mark.parametrize("name", ["iwip", "flexible_joint", "reaction_wheel"])
+def test_the_c_models_of_every_shipped_system_compile_cleanly(name, tmp_path):
+    """The C of both models (systems with and without measured coordinates, with and
+    without an input disturbance) is valid C99 without a warning; the native FMUs compile
+    it inside the wrapper (test_native runs them). Unused locals are allowed: a method
+    unpacks all its arguments, and the IWIP's rhs does not use q2."""
+    import subprocess
+
+    from controller import symbolic
+
+    d = symbolic.design(system.load(SYSTEMS / f"{name}.toml"))
+    for which, source in (("plant", runtime.plant_c(d)), ("controller", runtime.controller_c(d))):
+        path = tmp_path / f"{which}.c"
+        path.write_text(source)
+        done = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror",
+                               "-Wno-unused-function", "-Wno-unused-const-variable",
+                               "-Wno-unused-variable", "-Wno-unused-parameter",
+                               "-fsyntax-only", str(path)], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
