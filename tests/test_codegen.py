@@ -509,11 +509,12 @@ def test_rk4_of_a_system_with_every_kind_of_term():
 def test_rk4_with_shared_subexpressions_at_every_level():
     """Common subexpressions of the inputs (exp(u1 u2)), of the stage time (sin 3t cos t)
     and of the parameters (sqrt(k + c)) appear in both right-hand sides, so each level gets
-    its own temporaries; the step equals a textbook RK4 with the time-level terms evaluated
-    at every stage time."""
+    its own temporaries, and sin(x t) needs the stage time inside a stage; the step equals a
+    textbook RK4 with every term evaluated at the stage times."""
     x, y, u1, u2, k, c, tt = sp.symbols("x y u1 u2 k c t")
     e_u, e_t, e_p = sp.exp(u1 * u2), sp.sin(3 * tt) * sp.cos(tt), sp.sqrt(k + c)
-    f = [y * e_u + e_t * e_p, -k * x * e_u - c * y * e_t + e_p * u1 * e_u + e_t ** 2]
+    f = [y * e_u + e_t * e_p + sp.sin(x * tt),                   # sin(x t): state and time
+         -k * x * e_u - c * y * e_t + e_p * u1 * e_u + e_t ** 2]
     src = codegen.python_class("Shared", [k, c], [codegen.rk4_step_method(
         tt, (x, y), (u1, u2), f, max_substep=1e-3)])
     step = codegen.compile_source(src)["Shared"](2.0, 0.3).step
@@ -522,7 +523,8 @@ def test_rk4_with_shared_subexpressions_at_every_level():
 
     def rhs_py(s, v):
         et = math.sin(3 * s) * math.cos(s)
-        return [v[1] * eu + et * ep, -2.0 * v[0] * eu - 0.3 * v[1] * et + ep * U1 * eu + et ** 2]
+        return [v[1] * eu + et * ep + math.sin(v[0] * s),
+                -2.0 * v[0] * eu - 0.3 * v[1] * et + ep * U1 * eu + et ** 2]
     for h, n in ((1e-3, 1), (0.01, 10), (0.05, 50)):
         ref = reference_rk4(rhs_py, 0.4, [0.5, -0.2], h, n)
         assert_close(step(0.4, 0.5, -0.2, U1, U2, h), tuple(ref), rtol=1e-13)
