@@ -592,6 +592,23 @@ _t, _x, _y, _k = sp.symbols("t x y k")
                                                codegen.rk4_step_method(_t, (_y,), (), [_y],
                                                                        name="step2")]),
      "at most one RK4 method per class (they share max_substep)"),
+    (lambda: codegen.python_class("1C", [_k], [codegen.method("f", (_x,), [_x])]),
+     "class name '1C' is not a Python identifier"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x])],
+                                  constants={"_c": _k}),
+     f"constant '_c': names starting with '_' and {sorted(codegen._RESERVED)} are reserved "
+     "for the generated code"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("for", (_x,), [_x])]),
+     "method 'for' is not a Python identifier"),
+    (lambda: codegen.python_class("C", [_k], [codegen.rk4_step_method(_t, (_x,), (), [_x],
+                                                                       step_size="_h")]),
+     f"step size argument of step '_h': names starting with '_' and "
+     f"{sorted(codegen._RESERVED)} are reserved for the generated code"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x + _y])]),
+     "symbol 'y' in x + y is neither a parameter nor an argument of the method"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x])],
+                                  constants={"c": _x}),
+     "constant c depends on {x}, not only on parameters"),
 ])
 def test_refusals_name_the_culprit_in_full(build, message):
     with pytest.raises(codegen.CodegenError) as err:
@@ -606,3 +623,5 @@ def test_rk4_defaults_are_the_documented_ones():
         == ("step", "h", 1e-3, 0.01, codegen.MAX_SUBSTEPS, None)
     assert m.rate == _k and codegen.rk4_step_method(_t, (_x,), (), [-_x]).rate is None
     assert codegen.method("f", (_x,), [_x]).doc == ""
+    assert codegen.rk4_step_method(_t, (_x,), (), [-_x], max_substeps=1).max_substeps == 1
+    assert codegen.rk4_step_method(_t, (_x,), (), [-_x], rate=2).rate == sp.Integer(2)
