@@ -125,3 +125,33 @@ def test_an_expression_c_cannot_write_is_refused():
 def test_string_tables_escape_quotes_and_backslashes():
     assert ccodegen._c_str('a "b" \\ c') == '"a \\"b\\" \\\\ c"'
     assert math.isclose(1.0, 1.0)
+
+
+@needs_cc
+def test_c_rk4_with_two_inputs_shared_terms_and_constants_equals_python(tmp_path):
+    """Two inputs, common subexpressions at the input, stage-time and parameter levels, a
+    state-and-time term sin(x t), and a named constant: the C step equals the Python step
+    bit for bit and the constant is stored as the Python attribute."""
+    y, u1, u2 = sp.symbols("y u1 u2", real=True)
+    e_u, e_t, e_p = sp.exp(u1 * u2), sp.sin(3 * t) * sp.cos(t), sp.sqrt(k + c)
+    step = codegen.rk4_step_method(t, (x, y), (u1, u2), [
+        y * e_u + e_t * e_p + sp.sin(x * t) + u2,
+        -k * x * e_u - c * y * e_t + e_p * u1 * e_u + e_t ** 2 - u1])
+    energy = codegen.method("energy", (x, v), [x * v])
+    power = codegen.method("power", (v, u), [u * v + w])
+    constants = {"kc": k * c + w}
+    src = ccodegen.c_model(PARAMS, [step, energy, power], constants=constants)
+    lib = _library(tmp_path, src)
+    py = codegen.compile_source(codegen.python_class("M", PARAMS, [step, energy, power],
+                                                     constants=constants))["M"]
+    values = (4.0, 0.3, 2.5)
+    ref = py(*values)
+    model = (ctypes.c_double * 64)()
+    assert lib.init(model, _arr(values), ctypes.c_double(1e-3)) == 0
+    stored = src.split("MODEL_STORED[] = {")[1].split("}")[0].replace('"', "").split(", ")
+    lib.field.restype = ctypes.c_double
+    assert lib.field(model, stored.index("kc")) == ref.kc == 4.0 * 0.3 + 2.5
+    out = _arr([0.0, 0.0])
+    for tt, xx, yy, a, b, h in [(0.4, 0.5, -0.2, 0.7, -0.4, 0.01), (2.0, -1.0, 0.3, -0.2, 1.1, 0.05)]:
+        assert lib.step(model, _arr([tt, xx, yy, a, b]), ctypes.c_double(h), out) == 0
+        assert list(out) == list(ref.step(tt, xx, yy, a, b, h))
