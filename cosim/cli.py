@@ -264,17 +264,18 @@ def parser():
     ge.add_argument("--out", help="directory that gets NAME/ (dist/generated; the IWIP's "
                     "committed copy: fmu_src)")
     ge.set_defaults(func=_cmd_generate)
-    tu = sub.add_parser("tune", help="the smallest adaptation gain K that certifies a "
-                        "scenario's initial state (energy certificate)")
-    tu.add_argument("scenario", help="scenario name or TOML path")
-    tu.add_argument("--theta-bound", type=float, metavar="DELTA",
-                    help="prior bound |theta - theta_hat(0)| (default: the scenario's own)")
+    certificate = argparse.ArgumentParser(add_help=False)     # what tune and roa share
+    certificate.add_argument("scenario", help="scenario name or TOML path")
+    certificate.add_argument("--theta-bound", type=float, metavar="DELTA",
+                             help="prior bound |theta - theta_hat(0)| (default: the "
+                             "scenario's own)")
+    tu = sub.add_parser("tune", parents=[certificate],
+                        help="the smallest adaptation gain K that certifies a scenario's "
+                        "initial state (energy certificate)")
     tu.set_defaults(func=_cmd_tune)
-    ro = sub.add_parser("roa", help="certified region of attraction and a Monte Carlo of "
+    ro = sub.add_parser("roa", parents=[certificate],
+                        help="certified region of attraction and a Monte Carlo of "
                         "initial states through the FMUs (dask)")
-    ro.add_argument("scenario", help="scenario name or TOML path")
-    ro.add_argument("--theta-bound", type=float, metavar="DELTA",
-                    help="prior bound |theta - theta_hat(0)| (default: the scenario's own)")
     ro.add_argument("--samples", type=int, default=2000, help="initial states (2000)")
     ro.add_argument("--seed", type=int, default=1, help="random seed (1)")
     ro.add_argument("--stop", type=float, default=10.0, help="simulated time per run [s] (10)")

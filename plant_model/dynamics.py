@@ -90,7 +90,10 @@ class Integrator:
         q1, q2, p1, p2 = x
         for i in range(n):
             ti = t + i * dt
-            s0, sm, s1 = sin(w * ti), sin(w * (ti + half)), sin(w * (ti + dt))
+            if A:
+                s0, sm, s1 = sin(w * ti), sin(w * (ti + half)), sin(w * (ti + dt))
+            else:                       # no disturbance: skip three sines per substep
+                s0 = sm = s1 = 0.0
             # stage 1
             v1 = a * p1 + c * p2; v2 = c * p1 + d * p2
             fr = r2 * (v1 - v2); tau = u + A * s0

@@ -3,7 +3,6 @@ Python computes. Each test compiles the C of a small model with the system's C c
 into a shared library (a few exported wrappers around the static functions), calls it
 through ctypes and compares with the Python class generated from the same methods."""
 import ctypes
-import math
 import shutil
 import subprocess
 
@@ -124,7 +123,6 @@ def test_an_expression_c_cannot_write_is_refused():
 
 def test_string_tables_escape_quotes_and_backslashes():
     assert ccodegen._c_str('a "b" \\ c') == '"a \\"b\\" \\\\ c"'
-    assert math.isclose(1.0, 1.0)
 
 
 @needs_cc

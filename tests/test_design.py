@@ -1,4 +1,5 @@
 """controller.design: Md, Vd, gains from the thesis values; matching conditions with sympy."""
+import copy
 import math
 
 import numpy as np
@@ -80,8 +81,6 @@ def _coefficients(expr):
 def test_potential_matching_condition_symbolically(design):
     """(2.22b) with the design's numbers is zero up to rounding; with m2 off by 1e-6
     relative the same check sees a residual, so it can fail."""
-    import copy
-
     b = potential_matching_condition(design)
     assert max(_coefficients(b), default=0.0) < 1e-12 * design.bg
     off = copy.copy(design)
@@ -192,8 +191,6 @@ def test_an_energy_maximum_at_the_origin_is_refused_with_a_and_m1_plus_m2():
 
 def test_check_refuses_an_unmatched_md(design):
     """check() evaluates (2.22b) itself: an Md off by 1e-6 relative in m2 fails it."""
-    import copy
-
     off = copy.copy(design)
     off.m2 = design.m2 * (1 + 1e-6)
     with pytest.raises(DesignError, match=r"^matching condition \(2\.22b\) fails: residual "):
@@ -221,8 +218,6 @@ def test_hd_minimum_is_the_well_depth(design):
 
 def test_check_refuses_a_zero_k1():
     """K1 = 0 leaves (2.22b) satisfied but Vd without a minimum in beta."""
-    import copy
-
     off = copy.copy(IDAPBCDesign())
     off.K1 = 0.0
     with pytest.raises(DesignError, match="^argmin Vd = 0 fails: K1 = 0 must be > 0$"):
