@@ -20,13 +20,12 @@ subexpressions and the RK4 statements are :mod:`controller.codegen`'s, in the sa
 floats are written by ``repr`` (exact), so the C code computes what the Python code
 computes, operation for operation.
 """
-import math
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from .codegen import (CodegenError, _const_key, _init_program, _method_program, _prepare,
-                      _rk4_program)
+                      _rk4_program, double_repr)
 
 #: C keywords and names of <math.h> a symbol may not take (the generated code calls them).
 _C_RESERVED = frozenset("""auto break case char const continue default do double else enum
@@ -50,12 +49,9 @@ class _CPrinter(C99CodePrinter):
     _print_Pi = _print_Exp1 = _print_NumberSymbol
 
     def _print_Float(self, expr):
-        value = float(expr)
-        if not math.isfinite(value):
-            raise CodegenError(f"cannot write the non-finite number {value} as C")
-        return repr(value)              # a finite float's repr has a '.' or an exponent
+        return double_repr(expr)        # a finite float's repr has a '.' or an exponent
 
-    def _print_Pow(self, expr, rational=False):
+    def _print_Pow(self, expr):
         if expr.exp == 2 and expr.base.is_Symbol:
             name = self._print(expr.base)
             return f"({name}*{name})"
@@ -78,7 +74,7 @@ def c_model(parameters, methods, constants=None, doc="", origin="sympy expressio
     """C source of the model of ``methods`` (see the module docstring); ``parameters`` are
     the symbols ``params[i]`` of ``model_init`` in order. Names are checked as for
     :func:`controller.codegen.python_class`, and must be valid, non-reserved C names."""
-    params, methods, constants, rk4 = _prepare("Model", parameters, methods, constants)
+    params, methods, constants, rk4 = _prepare(None, parameters, methods, constants)
     for p in params:
         _c_name(p.name, "parameter")
     for m in methods:

@@ -36,6 +36,7 @@ import keyword
 import math
 import timeit
 
+import mpmath
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
@@ -177,11 +178,20 @@ class _Printer(PythonCodePrinter):
         return super()._print_Pow(expr, rational)
 
     def _print_Float(self, expr):
-        value = float(expr)
-        return repr(value) if math.isfinite(value) else f"float('{value}')"
+        return double_repr(expr)
 
     def alias_lines(self):
         return [f"_{n} = math.{n}" for n in sorted(self.used)]
+
+
+def double_repr(number):
+    """A sympy Float as the literal of the double it rounds to (``repr`` round-trips
+    exactly); a Float beyond the range of a double (``Float("1e400")``) is refused."""
+    value = float(number)
+    if not math.isfinite(value):
+        raise CodegenError(f"the number {mpmath.nstr(number._to_mpmath(53), 6)} is beyond "
+                           "the range of a double")
+    return repr(value)
 
 
 def _docstring(text):
@@ -283,9 +293,10 @@ def _cse(exprs, prefix, start):
 
 # -- the class -------------------------------------------------------------------------------
 def _prepare(name, parameters, methods, constants):
-    """Check the names of a generated class (or C model) and its methods; returns
-    ``(params, methods, constants, rk4 methods)``."""
-    _check_name(name, "class name")
+    """Check the names of a generated class (``name``; None for a C model, whose struct is
+    always ``Model``) and its methods; returns ``(params, methods, constants, rk4 methods)``."""
+    if name is not None:
+        _check_name(name, "class name")
     probe = _Printer(aliases=True)
     params = _symbol_names(parameters, "parameter", probe)
     methods = list(methods)

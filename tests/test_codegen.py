@@ -609,6 +609,8 @@ _t, _x, _y, _k = sp.symbols("t x y k")
     (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x])],
                                   constants={"c": _x}),
      "constant c depends on {x}, not only on parameters"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [sp.Float("1e400") * _x])]),
+     "the number 1.0e+400 is beyond the range of a double"),
 ])
 def test_refusals_name_the_culprit_in_full(build, message):
     with pytest.raises(codegen.CodegenError) as err:
