@@ -21,18 +21,23 @@ floats are written by ``repr`` (exact), so the C code computes what the Python c
 computes, operation for operation.
 """
 
+import re
+
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from .codegen import (CodegenError, _const_key, _init_program, _method_program, _prepare,
                       _rk4_program, double_repr)
 
-#: C keywords and names of <math.h> a symbol may not take (the generated code calls them).
-_C_RESERVED = frozenset("""auto break case char const continue default do double else enum
-extern float for goto if inline int long register restrict return short signed sizeof static
-struct switch typedef union unsigned void volatile while _Bool _Complex _Imaginary
-sin cos tan asin acos atan atan2 sinh cosh tanh exp log log10 sqrt pow fabs fmax fmin ceil
-floor fmod isfinite NAN INFINITY M_PI self in out Model""".split())
+#: Names of <math.h> that printed expressions may use.
+_C_MATH = frozenset("""sin cos tan asin acos atan atan2 sinh cosh tanh asinh acosh atanh exp
+expm1 log log10 log2 log1p sqrt cbrt hypot pow fabs fmax fmin ceil floor erf erfc tgamma lgamma
+NAN INFINITY""".split())
+#: C keywords and names a symbol may not take (the generated code uses them).
+_C_RESERVED = _C_MATH | frozenset("""auto break case char const continue default do double
+else enum extern float for goto if inline int long register restrict return short signed
+sizeof static struct switch typedef union unsigned void volatile while _Bool _Complex
+_Imaginary fmod isfinite M_PI self in out Model""".split())
 
 
 class _CPrinter(C99CodePrinter):
@@ -57,11 +62,21 @@ class _CPrinter(C99CodePrinter):
             return f"({name}*{name})"
         return super()._print_Pow(expr)
 
+    def _print_Mod(self, expr):
+        raise CodegenError(f"cannot write {expr} as C: C's fmod and Python's % (sympy's Mod) "
+                           "differ for operands of opposite signs")
+
     def doprint(self, expr):
         try:
-            return super().doprint(expr)
+            text = super().doprint(expr)
         except NotImplementedError as exc:
             raise CodegenError(f"cannot write {expr} as C: {exc}") from None
+        known = {s.name for s in sp.sympify(expr).free_symbols} | _C_MATH
+        foreign = set(re.findall(r"\b[A-Za-z_]\w*", text)) - known
+        if foreign:         # sympy printed something that is not C (Sum(...), I)
+            raise CodegenError(f"cannot write {expr} as C: it prints as {text}, which needs "
+                               f"{', '.join(sorted(foreign))}")
+        return text
 
 
 def _c_name(name, what):

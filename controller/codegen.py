@@ -31,6 +31,7 @@ functions bound to locals in the per-call methods, floats written by ``repr`` (t
 exactly) and rationals as exact divisions of integers (``(1/3)*x``). Nothing is evaluated with
 ``eval`` at run time. :func:`compile_source` executes the source (for tests and tools).
 """
+import ast
 from dataclasses import dataclass
 import keyword
 import math
@@ -149,27 +150,34 @@ class _Printer(PythonCodePrinter):
     qualified (``math.sin``), floats by ``repr``."""
 
     def __init__(self, aliases):
-        super().__init__({"fully_qualified_modules": True, "strict": True,
-                          "standard": "python3"})
+        super().__init__({"strict": True, "standard": "python3"})
         self.aliases = aliases
         self.used = set()
 
     def _module_format(self, fqn, register=True):
-        if fqn in _BUILTINS:
-            return fqn
-        module, _, name = fqn.partition(".")
-        if module != "math" or not name.isidentifier():
-            raise CodegenError(f"the printer asked for {fqn}: generated code may use only math")
-        if not hasattr(math, name):
-            raise CodegenError(f"math has no {name}")
+        module, _, name = fqn.rpartition(".")
+        if module != "math" or not hasattr(math, name):
+            return fqn                  # a builtin (max, abs), or a name doprint refuses
         self.used.add(name)
         return f"_{name}" if self.aliases else fqn
 
     def doprint(self, expr):
         try:
-            return super().doprint(expr)
+            text = super().doprint(expr)
         except NotImplementedError as exc:      # strict: PrintMethodNotImplementedError
             raise CodegenError(f"cannot write {expr} as plain Python: {exc}") from None
+        known = {s.name for s in sp.sympify(expr).free_symbols} | _BUILTINS
+        known |= {f"_{n}" for n in self.used} if self.aliases else {"math"}
+        foreign = set()
+        for node in ast.walk(ast.parse(text, mode="eval")):
+            if isinstance(node, ast.Name) and node.id not in known:
+                foreign.add(node.id)
+            elif isinstance(node, ast.Constant) and isinstance(node.value, complex):
+                foreign.add("complex numbers")
+        if foreign:         # sympy printed something the generated module cannot run
+            raise CodegenError(f"cannot write {expr} as plain Python: it prints as {text}, "
+                               f"which needs {', '.join(sorted(foreign))}")
+        return text
 
     def _print_Pow(self, expr, rational=False):
         if self.aliases and expr.exp == 2 and expr.base.is_Symbol:
@@ -208,20 +216,21 @@ def _check_name(name, what):
     return name
 
 
-def _symbol_names(symbols, what, printer):
+def _symbol_names(symbols, what):
+    """The symbols, checked: sympy Symbols whose names :func:`_check_name` accepts (the
+    printer writes such a symbol as its name: it renames only Python keywords)."""
     out = []
     for s in symbols:
         if not isinstance(s, sp.Symbol):
             raise CodegenError(f"{what} {s!r} is not a sympy Symbol")
         _check_name(s.name, what)
-        if printer.doprint(s) != s.name:
-            raise CodegenError(f"{what} {s.name!r} would be printed as {printer.doprint(s)!r}")
         out.append(s)
     return tuple(out)
 
 
 def _trivial(e):
-    return e.is_Symbol or e.is_Number or isinstance(e, sp.NumberSymbol) or not e.args
+    """An atom (a symbol, a number, pi): nothing to compute."""
+    return not e.args
 
 
 # -- loop-invariant code motion --------------------------------------------------------------
@@ -252,11 +261,11 @@ class _Lifter:
         self._memo[e] = lv
         return lv
 
-    def _register(self, e, lv, in_sum):
-        if in_sum and lv > 0 and isinstance(e, sp.Add) and e.could_extract_minus_sign():
+    def _register(self, e, lv, in_sum=False):
+        if in_sum and isinstance(e, sp.Add) and e.could_extract_minus_sign():
             # a term -(a + b) of a sum: compute a + b once and subtract it (the sums
             # u + A sin(w t) and -u - A sin(w t) of two rows become one value)
-            return -self._register(-e, lv, False)
+            return -self._register(-e, lv)
         block = self.blocks[lv]
         if e not in block:
             body = self.lift(e, lv)         # (registers parts of lower levels only)
@@ -265,29 +274,25 @@ class _Lifter:
 
     def lift(self, e, ctx, in_sum=False):
         """``e`` as computed at level ``ctx``, its lower-level parts replaced by symbols."""
-        lv = self.level(e)
-        if lv < ctx:
-            if _trivial(e):
-                return e
-            return self._register(e, lv, in_sum)
         if _trivial(e):
             return e
-        is_sum = isinstance(e, sp.Add)
-        if is_sum or isinstance(e, sp.Mul):
+        lv = self.level(e)
+        if lv < ctx:
+            return self._register(e, lv, in_sum)
+        if isinstance(e, (sp.Add, sp.Mul)):
             low = [a for a in e.args if self.level(a) < lv]
-            if len(low) > 1 or (low and not _trivial(low[0])):
+            if low:                         # (one low term alone: as lifting it in place)
                 rest = [a for a in e.args if self.level(a) == lv]
-                group = self.lift(e.func(*low), lv, is_sum)
-                return e.func(group, *[self.lift(a, lv, is_sum) for a in rest])
-        return e.func(*[self.lift(a, lv, is_sum) for a in e.args])
+                group = self.lift(e.func(*low), lv, isinstance(e, sp.Add))
+                return e.func(group, *[self.lift(a, lv) for a in rest])
+        return e.func(*[self.lift(a, lv) for a in e.args])
 
 
 def _cse(exprs, prefix, start):
     """``(temps, reduced)``: one sympy.cse over ``exprs``, temps named ``prefix<n>``."""
     if not exprs:
         return [], []
-    temps, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix, start=start),
-                            order="canonical")
+    temps, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix, start=start))
     return temps, reduced
 
 
@@ -297,8 +302,7 @@ def _prepare(name, parameters, methods, constants):
     always ``Model``) and its methods; returns ``(params, methods, constants, rk4 methods)``."""
     if name is not None:
         _check_name(name, "class name")
-    probe = _Printer(aliases=True)
-    params = _symbol_names(parameters, "parameter", probe)
+    params = _symbol_names(parameters, "parameter")
     methods = list(methods)
     constants = dict(constants or {})
     pnames = [p.name for p in params]
@@ -318,7 +322,7 @@ def _prepare(name, parameters, methods, constants):
         if m.name in attrs:
             raise CodegenError(f"method {m.name!r} clashes with a parameter, constant or method")
         attrs.add(m.name)
-        args = _symbol_names(m.args, f"argument of {m.name}", probe)
+        args = _symbol_names(m.args, f"argument of {m.name}")
         anames = [a.name for a in args]
         if m.kind == "rk4":
             anames += [_check_name(m.step_size, f"step size argument of {m.name}")]
@@ -366,7 +370,7 @@ def python_class(name, parameters, methods, constants=None, doc="", origin="symp
                   f"    INPUTS = {tuple(u.name for u in r.inputs)!r}",
                   f"    STATE_ARG = {r.state_arg!r}"]
     lines.append("")
-    lines += ["    " + ln if ln else "" for ln in init]
+    lines += ["    " + ln for ln in init]
     lines += ["", "    @classmethod",
               "    def from_params(cls, params, **kwargs):",
               '        """An instance with the parameters taken from a mapping or an object\'s '
@@ -376,7 +380,7 @@ def python_class(name, parameters, methods, constants=None, doc="", origin="symp
               "        return cls(*[get(n) for n in cls.PARAMETERS], **kwargs)"]
     for m, (body, _) in zip(methods, bodies):
         lines.append("")
-        lines += ["    " + ln if ln else "" for ln in body]
+        lines += ["    " + ln for ln in body]
     source = "\n".join(lines) + "\n"
     compile(source, f"<generated {name}>", "exec")     # a syntax error is ours: fail here
     return source
@@ -447,6 +451,8 @@ def _init_lines(params, constants, consts, rk4, bodies):
         else:
             out.append("    self.max_substep = max_substep")
         out.append(f"    self._max_h = {rk4.max_substeps!r} * self.max_substep")
+    if all(ln.lstrip().startswith("#") for ln in out[1:]):
+        out.append("    pass")                  # no parameters, nothing to compute
     return out
 
 
@@ -454,9 +460,7 @@ def _const_key(params):
     order = {p.name: i for i, p in enumerate(params)}
 
     def key(n):
-        if n in order:
-            return (0, order[n], 0)
-        return (1, 0, int(n[2:]))
+        return (0, order[n]) if n in order else (1, int(n[2:]))
     return key
 
 

@@ -13,6 +13,7 @@ import functools
 import math
 import random
 
+import numpy as np
 import pytest
 import sympy as sp
 
@@ -20,6 +21,7 @@ from controller import IDAPBCDesign, codegen
 from controller.design import Gains
 from plant_model import Integrator, IWIPParameters, rhs
 from plant_model.dynamics import MAX_SUBSTEPS
+from tests import golden_models
 
 RTOL = 1e-12
 
@@ -551,11 +553,44 @@ def bench_step(repeat=7, number=2000, params=None, state_arg=None):
 
 
 @pytest.mark.parametrize("state_arg", [None, "x"])
-def test_bench_step_runs(state_arg):
-    """Only that it runs and returns timings: nothing about time is asserted (noisy CI)."""
-    out = bench_step(repeat=1, number=5, state_arg=state_arg)
-    assert set(out) >= {"generated", "hand", "ratio"}
-    assert all(v > 0.0 and math.isfinite(v) for v in out.values())
+def test_bench_step_calls_what_it_times(state_arg):
+    """No speed is asserted (noisy CI). What is: each timer calls the step it names, with
+    the documented default arguments (t = 0.3, x = (0.2, 0.1, 0.01, -0.02), u = 0.1,
+    h = 1e-3, thesis parameters), ``repeat * number`` times; the result is seconds per call
+    (so ``repeat * number`` calls of each fit in the wall time of the whole call) and the
+    ratio is generated / hand."""
+    import time
+
+    calls = []
+
+    class Counting:
+        STATE_ARG = state_arg
+
+        @classmethod
+        def from_params(cls, params):
+            calls.append(("params", params))
+            return cls()
+
+        def step(self, *args):
+            calls.append(args)
+
+    start = time.perf_counter()
+    out = codegen.bench_step(Counting, repeat=3, number=4)
+    wall = time.perf_counter() - start
+    x0 = (0.2, 0.1, 0.01, -0.02)
+    packed = (0.3, x0, 0.1, 1e-3)
+    unpacked = (0.3, *x0, 0.1, 1e-3)
+    assert calls[0] == ("params", IWIPParameters())
+    keys = {"hand", "generated", "ratio"} | ({"generated_unpacked"} if state_arg is None else set())
+    assert set(out) == keys
+    assert calls[1:] == [packed if state_arg else unpacked] * (3 * 4 * (len(keys) - 2))
+    assert all(0.0 < out[k] and 3 * 4 * out[k] < wall for k in keys - {"ratio"})
+    assert out["ratio"] == out["generated"] / out["hand"]
+    calls.clear()
+    codegen.bench_step(Counting, IWIPParameters(A=0.8), repeat=1, number=1)
+    assert calls[0] == ("params", IWIPParameters(A=0.8))
+    timed = bench_step(repeat=1, number=5, state_arg=state_arg)       # the real IWIP step
+    assert all(v > 0.0 and math.isfinite(v) for v in timed.values())
 
 
 _t, _x, _y, _k = sp.symbols("t x y k")
@@ -611,6 +646,31 @@ _t, _x, _y, _k = sp.symbols("t x y k")
      "constant c depends on {x}, not only on parameters"),
     (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [sp.Float("1e400") * _x])]),
      "the number 1.0e+400 is beyond the range of a double"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [sp.I * _x])]),
+     "cannot write I*x as plain Python: it prints as 1j*x, which needs complex numbers"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [
+        sp.ImmutableMatrix([[_x]])])]),
+     "cannot write Matrix([[x]]) as plain Python: it prints as ImmutableDenseMatrix([[x]]), "
+     "which needs ImmutableDenseMatrix"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x])],
+                                  constants={"k": 2 * _k}),
+     "constant 'k' clashes with a parameter or constant"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x])],
+                                  constants={"f": 2 * _k}),
+     "method 'f' clashes with a parameter, constant or method"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x]),
+                                              codegen.method("f", (_y,), [_y])]),
+     "method 'f' clashes with a parameter, constant or method"),
+    (lambda: codegen.python_class("C", [_k], [codegen.rk4_step_method(_t, (_x,), (), [_x],
+                                                                       step_size="x")]),
+     "method step: arguments ['t', 'x', 'x'] repeat or are parameters"),
+    (lambda: codegen.python_class("C", [_k], [codegen.rk4_step_method(_t, (_x,), (), [_x],
+                                                                       state_arg="h")]),
+     "method step: arguments ['t', 'x', 'h', 'h'] repeat or are parameters"),
+    (lambda: codegen.python_class("C", [_k], [codegen.rk4_step_method(_t, (_x,), (), [_x],
+                                                                       state_arg="_s")]),
+     f"state argument of step '_s': names starting with '_' and {sorted(codegen._RESERVED)} "
+     "are reserved for the generated code"),
 ])
 def test_refusals_name_the_culprit_in_full(build, message):
     with pytest.raises(codegen.CodegenError) as err:
@@ -627,3 +687,108 @@ def test_rk4_defaults_are_the_documented_ones():
     assert codegen.method("f", (_x,), [_x]).doc == ""
     assert codegen.rk4_step_method(_t, (_x,), (), [-_x], max_substeps=1).max_substeps == 1
     assert codegen.rk4_step_method(_t, (_x,), (), [-_x], rate=2).rate == sp.Integer(2)
+
+
+# -- the code shapes of tests/golden_models.py -------------------------------------------------
+def test_generated_python_equals_the_golden_file():
+    """The generated text of the golden models (every code shape, tests/golden_models.py)
+    is pinned; after an intended change: python -m tests.golden_models."""
+    assert golden_models.python_source() == (golden_models.GOLDEN / "models.py.txt").read_text(), \
+        "tests/golden/models.py.txt is stale: python -m tests.golden_models"
+
+
+def golden_classes():
+    return codegen.compile_source(golden_models.python_source())
+
+
+def test_golden_shapes_step_equals_a_textbook_rk4():
+    """Shared input- and stage-time-level temporaries, sin(x t) inside the stages and the
+    lifted sum with opposite signs in the two rows: the step against reference_rk4 on the
+    rhs written by hand, the substep count from the rate sqrt(k + c)."""
+    kk, cc, ww = 4.0, 0.3, 2.5
+    model = golden_classes()["Shapes"](kk, cc, ww)
+    assert model.max_substep == min(1e-3, 0.01 / math.sqrt(kk + cc))
+
+    def f(tt, s, a=0.7, b=-0.4):
+        xx, yy = s
+        e_u, s_t, plus = math.exp(a * b), math.sin(3 * tt), a + kk * math.sin(ww * tt)
+        return [yy + e_u * b + e_u * a * cc + s_t * math.cos(tt) + s_t * math.sqrt(kk + cc)
+                + math.sin(xx * tt) + plus,
+                -kk * xx - cc * yy ** 2 - plus + a / 3]
+    n = math.ceil(0.05 / model.max_substep - 1e-9)
+    got = model.step(0.4, [0.5, -0.2], 0.7, -0.4, 0.05)
+    np.testing.assert_allclose(got, reference_rk4(f, 0.4, [0.5, -0.2], 0.05, n), rtol=1e-13)
+
+
+def test_golden_plain_methods_one_state_and_no_parameters():
+    ns = golden_classes()
+    model = ns["Shapes"](4.0, 0.3, 2.5)
+    assert model.kc == 4.0 * 0.3 + 2.5
+    assert model.energy(-0.6, 0.2) == pytest.approx(
+        (0.2 ** 2 / 2 + 4.0 * 0.36 / 2 + math.pi * 0.3 + math.e * 2.5,
+         math.sqrt(2) * 0.6 + 0.2 + 1.5e-7 * -0.6), rel=1e-15)
+    assert model.power(0.2, 3.0) == 0.2 * 3.0                # a scalar, not a tuple
+    assert model.one(2.0) == (4.0 * 0.3 * 2.0,)              # a one-element list: a 1-tuple
+    one = ns["OneState"](2.0)
+    kh = 2.0 * 0.01                                          # one RK4 substep of -k x
+    assert one.step(0.0, [1.5], 0.01) == pytest.approx(
+        (1.5 * (1 - kh + kh ** 2 / 2 - kh ** 3 / 6 + kh ** 4 / 24),), rel=1e-15)
+    assert len(one.step(0.0, (1.5,), 0.03)) == 1
+    assert ns["NoParams"]().double(3.0) == (6.0,)
+    assert ns["NoParams"].from_params({}).double(-1.0) == (-2.0,)
+
+
+def test_golden_docstrings_module_and_file_name():
+    """Docstrings as documented (the class doc, the RK4 default doc with and without inputs,
+    a method doc with quotes), the namespace's module name and the file name tracebacks
+    show."""
+    ns = golden_classes()
+    assert ns["Shapes"].__doc__ == ("every code shape\n\n    generated by controller.codegen "
+                                    "from tests/golden_models.py; do not edit")
+    assert ns["NoParams"].__doc__ == ("generated by controller.codegen from sympy expressions; "
+                                      "do not edit")
+    assert ns["Shapes"].step.__doc__ == (
+        "(x, y) at t + h from (x, y) (s) at t with (u1, u2) held: classical RK4 on equal "
+        "substeps of at most self.max_substep.")
+    assert ns["OneState"].step.__doc__ == (
+        "(x) at t + h from (x) (s) at t: classical RK4 on equal substeps of at most "
+        "self.max_substep.")
+    plain = codegen.compile_source(codegen.python_class("P", (), [codegen.rk4_step_method(
+        _t, (_x, _y), (), [_y, -_x])]))["P"]
+    assert plain.step.__doc__ == ("(x, y) at t + h from (x, y) at t: classical RK4 on equal "
+                                  "substeps of at most self.max_substep.")
+    assert ns["Shapes"].energy.__doc__ == 'kinetic plus potential [J]; a test "doc"'
+    assert ns["Shapes"].__module__ == "controller.codegen.generated"
+    assert ns["Shapes"].step.__code__.co_filename == "<generated>"
+    escaped = codegen.compile_source(codegen.python_class(
+        "Q", (), [codegen.method("f", (_x,), _x)], doc='a "quoted" \\ backslash'))["Q"]
+    assert escaped.__doc__.startswith('a "quoted" \\ backslash\n')
+
+
+def test_lifted_sums_with_opposite_signs_are_one_value():
+    """A sum of lower level that enters one row as +S and another as -S is computed once
+    and subtracted (at every level: parameters, inputs, stage time); a product keeps its
+    lower-level factors together; a term that is not in a sum is lifted as it is."""
+    k, c, u, tt, x, v = sp.symbols("k c u t x v")
+    levels = {k: 0, c: 0, u: 1, tt: 2, x: 3, v: 3}
+    for s in (k + c, u + k, u + k * sp.sin(tt)):
+        blocks = [{}, {}, {}]
+        lifter = codegen._Lifter(levels, blocks, ["_c", "_v", "_w"])
+        rows = [lifter.lift(e, 3) for e in (v + s, x - s)]
+        (entry,) = [b for b in blocks if b]                  # one block, one entry
+        assert list(entry) == [s]
+        sym = entry[s][0]
+        assert rows == [v + sym, x - sym]
+    blocks = [{}, {}, {}]
+    lifter = codegen._Lifter(levels, blocks, ["_c", "_v", "_w"])
+    assert lifter.lift(k * c * x, 3) == sp.Symbol("_c0") * x and list(blocks[0]) == [k * c]
+    assert lifter.lift(k * x, 3) == k * x and len(blocks[0]) == 1
+    lifted = lifter.lift(x * sp.sin(-u - k), 3)
+    assert list(blocks[1]) == [sp.sin(-u - k)] and lifted == x * sp.Symbol("_v0")
+
+
+def test_a_rate_of_every_parameter_sets_the_substep():
+    """A rate may use every parameter (a subset of them is not required)."""
+    cls = codegen.compile_source(codegen.python_class("R", [_k], [codegen.rk4_step_method(
+        _t, (_x,), (), [-_k * _x], rate=_k)]))["R"]
+    assert cls(50.0).max_substep == 0.01 / 50.0 and cls(5.0).max_substep == 1e-3
