@@ -134,3 +134,38 @@ def test_design_command_prints_the_design(capsys, tmp_path):
     assert "\\sin" in (tmp_path / "d.md").read_text()
     assert cli.main(["design", "nope"]) == 2
     assert "unknown system 'nope'" in capsys.readouterr().err
+
+
+def _hand_closed_loop_eigenvalues(params, gains, h=1e-6):
+    """Eigenvalues of the central-difference Jacobian at 0 of plant_model.rhs with
+    u = u_ida of the hand design (controller/design.py): an independent linearisation."""
+    from controller.design import Gains
+    from plant_model import IWIPParameters, rhs
+
+    p = IWIPParameters(**params)
+    law = IDAPBCDesign(p, Gains(**gains))
+    f = lambda x: np.array(rhs(0.0, x, law.u_ida(*x), p))
+    J = np.column_stack([(f(h * e) - f(-h * e)) / (2 * h) for e in np.eye(4)])
+    return np.sort_complex(np.linalg.eigvals(J))
+
+
+@pytest.mark.parametrize("overrides", [{}, {"Kv": 0.5, "gamma1": 7.0}, {"r1": 0.002, "m": 0.4}])
+def test_closed_loop_eigenvalues_equal_the_hand_linearisation(iwip, overrides):
+    """At the defaults and with overrides of gains and plant parameters (by name, as the
+    report's tools pass them)."""
+    gains = {k: v for k, v in overrides.items() if k in ("gamma1", "gamma2", "Kp", "Kv", "K1")}
+    params = {k: v for k, v in overrides.items() if k not in gains}
+    np.testing.assert_allclose(np.sort_complex(iwip.eigenvalues(overrides)),
+                               _hand_closed_loop_eigenvalues(params, gains), rtol=1e-6)
+
+
+def test_closed_loop_eigenvalues_leave_out_the_disturbance():
+    """The nominal loop: a disturbance that depends on the state (A q1 cos(w t), A = 0.5)
+    does not enter the linearisation, whatever t it is evaluated at."""
+    import tomllib
+
+    data = tomllib.loads(designs.path_of("iwip").read_text())
+    data["model"]["disturbance"] = ["A*q1*cos(w*t)"]
+    d = symbolic.design(system.from_dict(data, "iwip with a state-dependent disturbance"))
+    np.testing.assert_allclose(np.sort_complex(d.eigenvalues({"A": 0.5, "w": 0.0})),
+                               _hand_closed_loop_eigenvalues({}, {}), rtol=1e-6)
