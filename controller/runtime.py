@@ -129,7 +129,7 @@ def _python(parts, comments=None):
     for key, value in parts.tables.items():
         text = _table(value) if isinstance(value, list) else repr(value)
         tail.append(f"{key} = {text}" + (f"   # {comments[key]}" if key in comments else ""))
-    return src.rstrip("\n") + "\n" + "\n".join(tail + [""])
+    return src + "\n".join(tail + [""])       # (src ends with one newline)
 
 
 def plant_module(d):

@@ -42,17 +42,26 @@ def test_an_unknown_unit_is_refused_with_the_known_ones():
 
 
 @pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="no C compiler")
-@pytest.mark.parametrize("name", ["iwip", "flexible_joint", "reaction_wheel"])
+@pytest.mark.parametrize("name", ["iwip", "flexible_joint", "reaction_wheel",
+                                  "iwip without uncertainty"])
 def test_the_c_models_of_every_shipped_system_compile_cleanly(name, tmp_path):
     """The C of both models (systems with and without measured coordinates, with and
-    without an input disturbance) is valid C99 without a warning; the native FMUs compile
-    it inside the wrapper (test_native runs them). Unused locals are allowed: a method
-    unpacks all its arguments, and the IWIP's rhs does not use q2."""
+    without an input disturbance, and the IWIP without uncertainty cases, whose table of
+    codes is empty: C has no empty initialiser list) is valid C99 without a warning; the
+    native FMUs compile it inside the wrapper (test_native runs them). Unused locals are
+    allowed: a method unpacks all its arguments, and the IWIP's rhs does not use q2."""
     import subprocess
+    import tomllib
 
     from controller import symbolic
 
-    d = symbolic.design(system.load(SYSTEMS / f"{name}.toml"))
+    if name == "iwip without uncertainty":
+        data = tomllib.loads((SYSTEMS / "iwip.toml").read_text())
+        del data["uncertainty"]
+        d = symbolic.design(system.from_dict(data, name))
+        assert "#define N_CODES 0" in runtime.controller_c(d)
+    else:
+        d = symbolic.design(system.load(SYSTEMS / f"{name}.toml"))
     for which, source in (("plant", runtime.plant_c(d)), ("controller", runtime.controller_c(d))):
         path = tmp_path / f"{which}.c"
         path.write_text(source)
