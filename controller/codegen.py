@@ -197,7 +197,7 @@ def double_repr(number):
     exactly); a Float beyond the range of a double (``Float("1e400")``) is refused."""
     value = float(number)
     if not math.isfinite(value):
-        raise CodegenError(f"the number {mpmath.nstr(number._to_mpmath(53), 6)} is beyond "
+        raise CodegenError(f"the number {mpmath.libmp.to_str(number._mpf_, 6)} is beyond "
                            "the range of a double")
     return repr(value)
 
@@ -430,7 +430,8 @@ def _init_lines(params, constants, consts, rk4, bodies):
                 "        raise ValueError(f\"max_substep = {max_substep!r} must be > 0\")"]
     for p in params:
         out.append(f"    self.{p.name} = {p.name}")
-    out.append("    # every parameter-only subexpression of the methods, computed once")
+    if temps + assigns:
+        out.append("    # every parameter-only subexpression of the methods, computed once")
     for s, e in temps + assigns:
         out.append(f"    {s.name} = {printer.doprint(e)}")
     for cname, e in const_values:
@@ -451,7 +452,7 @@ def _init_lines(params, constants, consts, rk4, bodies):
         else:
             out.append("    self.max_substep = max_substep")
         out.append(f"    self._max_h = {rk4.max_substeps!r} * self.max_substep")
-    if all(ln.lstrip().startswith("#") for ln in out[1:]):
+    if len(out) == 1:
         out.append("    pass")                  # no parameters, nothing to compute
     return out
 

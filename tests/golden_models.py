@@ -49,13 +49,15 @@ def one_state_methods():
 
 
 def python_source():
-    """The three classes: ``Shapes``, ``OneState`` and ``NoParams`` (no parameters)."""
+    """The classes ``Shapes``, ``OneState``, ``NoParams`` (no parameters) and ``UnusedParam``
+    (a parameter and nothing computed from it)."""
     return "\n\n".join([
         codegen.python_class("Shapes", PARAMS, shapes_methods(), constants={"kc": k * c + w},
                              doc="every code shape", origin="tests/golden_models.py"),
         codegen.python_class("OneState", (k,), one_state_methods(),
                              origin="tests/golden_models.py"),
         codegen.python_class("NoParams", (), [codegen.method("double", (x,), [2 * x])]),
+        codegen.python_class("UnusedParam", (k,), [codegen.method("same", (x,), x)]),
     ])
 
 

@@ -552,20 +552,21 @@ def bench_step(repeat=7, number=2000, params=None, state_arg=None):
                               number=number)
 
 
-@pytest.mark.parametrize("state_arg", [None, "x"])
-def test_bench_step_calls_what_it_times(state_arg):
-    """No speed is asserted (noisy CI). What is: each timer calls the step it names, with
-    the documented default arguments (t = 0.3, x = (0.2, 0.1, 0.01, -0.02), u = 0.1,
-    h = 1e-3, thesis parameters), ``repeat * number`` times; the result is seconds per call
-    (so ``repeat * number`` calls of each fit in the wall time of the whole call) and the
-    ratio is generated / hand."""
+@pytest.mark.parametrize("state_arg", [None, "x", "no attribute"])
+def test_bench_step_calls_what_it_times(state_arg, monkeypatch):
+    """No speed is asserted (noisy CI). What is: each timer calls the step it names (the
+    model's, and ``plant_model.Integrator.step`` for "hand") with the documented default
+    arguments (t = 0.3, x = (0.2, 0.1, 0.01, -0.02), u = 0.1, h = 1e-3, thesis parameters),
+    ``repeat * number`` times (7 x 2000 by default); the result is seconds per call (so
+    ``repeat * number`` calls of each fit in the wall time of the whole call) and the ratio
+    is generated / hand. A model without ``STATE_ARG`` is called with the state unpacked."""
     import time
 
-    calls = []
+    import plant_model
+
+    calls, hand_calls = [], []
 
     class Counting:
-        STATE_ARG = state_arg
-
         @classmethod
         def from_params(cls, params):
             calls.append(("params", params))
@@ -574,21 +575,41 @@ def test_bench_step_calls_what_it_times(state_arg):
         def step(self, *args):
             calls.append(args)
 
+    if state_arg != "no attribute":
+        Counting.STATE_ARG = state_arg
+
+    class CountingIntegrator:
+        def __init__(self, params):
+            hand_calls.append(("params", params))
+
+        def step(self, *args):
+            hand_calls.append(args)
+
+    monkeypatch.setattr(plant_model, "Integrator", CountingIntegrator)
     start = time.perf_counter()
     out = codegen.bench_step(Counting, repeat=3, number=4)
     wall = time.perf_counter() - start
     x0 = (0.2, 0.1, 0.01, -0.02)
     packed = (0.3, x0, 0.1, 1e-3)
     unpacked = (0.3, *x0, 0.1, 1e-3)
-    assert calls[0] == ("params", IWIPParameters())
-    keys = {"hand", "generated", "ratio"} | ({"generated_unpacked"} if state_arg is None else set())
+    packs = state_arg == "x"
+    assert calls[0] == hand_calls[0] == ("params", IWIPParameters())
+    keys = {"hand", "generated", "ratio"} | (set() if packs else {"generated_unpacked"})
     assert set(out) == keys
-    assert calls[1:] == [packed if state_arg else unpacked] * (3 * 4 * (len(keys) - 2))
+    assert calls[1:] == [packed if packs else unpacked] * (3 * 4 * (len(keys) - 2))
+    assert hand_calls[1:] == [packed] * (3 * 4)
     assert all(0.0 < out[k] and 3 * 4 * out[k] < wall for k in keys - {"ratio"})
     assert out["ratio"] == out["generated"] / out["hand"]
     calls.clear()
     codegen.bench_step(Counting, IWIPParameters(A=0.8), repeat=1, number=1)
     assert calls[0] == ("params", IWIPParameters(A=0.8))
+    if packs:
+        calls.clear()
+        codegen.bench_step(Counting)
+        assert len(calls) == 1 + 7 * 2000
+    monkeypatch.undo()
+    if state_arg == "no attribute":
+        return
     timed = bench_step(repeat=1, number=5, state_arg=state_arg)       # the real IWIP step
     assert all(v > 0.0 and math.isfinite(v) for v in timed.values())
 
@@ -644,8 +665,9 @@ _t, _x, _y, _k = sp.symbols("t x y k")
     (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [_x])],
                                   constants={"c": _x}),
      "constant c depends on {x}, not only on parameters"),
-    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [sp.Float("1e400") * _x])]),
-     "the number 1.0e+400 is beyond the range of a double"),
+    (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [
+        sp.Float("1.23456789e400") * _x])]),
+     "the number 1.23457e+400 is beyond the range of a double"),
     (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [sp.I * _x])]),
      "cannot write I*x as plain Python: it prints as 1j*x, which needs complex numbers"),
     (lambda: codegen.python_class("C", [_k], [codegen.method("f", (_x,), [
@@ -676,6 +698,20 @@ def test_refusals_name_the_culprit_in_full(build, message):
     with pytest.raises(codegen.CodegenError) as err:
         build()
     assert str(err.value) == message
+
+
+def test_the_printer_refuses_what_the_generated_module_cannot_run():
+    """An expression sympy cannot print (strict), and printed text that names what the
+    generated module does not define (sympy writes a Sum with builtins.sum over range)."""
+    with pytest.raises(codegen.CodegenError,
+                       match=r"^cannot write F\(x\) as plain Python: Unsupported by "):
+        codegen._Printer(aliases=True).doprint(sp.Function("F")(_x))
+    i = sp.Symbol("i")
+    with pytest.raises(codegen.CodegenError) as err:
+        codegen._Printer(aliases=True).doprint(sp.Sum(_x ** i, (i, 0, 3)))
+    assert str(err.value) == ("cannot write Sum(x**i, (i, 0, 3)) as plain Python: it prints as "
+                              "(builtins.sum(x**i for i in range(0, 3+1))), which needs "
+                              "builtins, i, range")
 
 
 def test_rk4_defaults_are_the_documented_ones():
@@ -761,8 +797,8 @@ def test_golden_docstrings_module_and_file_name():
     assert ns["Shapes"].__module__ == "controller.codegen.generated"
     assert ns["Shapes"].step.__code__.co_filename == "<generated>"
     escaped = codegen.compile_source(codegen.python_class(
-        "Q", (), [codegen.method("f", (_x,), _x)], doc='a "quoted" \\ backslash'))["Q"]
-    assert escaped.__doc__.startswith('a "quoted" \\ backslash\n')
+        "Q", (), [codegen.method("f", (_x,), _x)], doc='a "quoted" C:\\temp'))["Q"]
+    assert escaped.__doc__.startswith('a "quoted" C:\\temp\n')        # no tab
 
 
 def test_lifted_sums_with_opposite_signs_are_one_value():
