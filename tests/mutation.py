@@ -1,7 +1,7 @@
 """Mutation-testing helpers around mutmut 3 (docs/testing.md): a random sample of mutant
 names, and the score per module from mutmut's own result files.
 
-    python -m tests.mutation sample 200 controller.runtime controller.symbolic > names.txt
+    python -m tests.mutation sample 150 controller.runtime=200 controller.symbolic > names.txt
     xargs -d '\\n' -a names.txt mutmut run
     python -m tests.mutation score [--names names.txt] [module ...]
 
@@ -36,14 +36,17 @@ def results(root=MUTANTS):
 
 
 def sample(modules, n, seed=15, root=MUTANTS):
-    """``n`` mutant names of each module (all of them if it has fewer), seeded."""
+    """``n`` mutant names of each module (all of them if it has fewer; ``module=N`` takes N
+    of that one), drawn in the order given from one generator seeded with ``seed``."""
     found = results(root)
+    rng = random.Random(seed)
     names = []
-    for module in modules:
+    for spec in modules:
+        module, _, size = spec.partition("=")
         if module not in found:
             raise SystemExit(f"no mutants of {module} under {root}/: run mutmut run first")
         pool = sorted(found[module])
-        names += random.Random(f"{seed} {module}").sample(pool, min(n, len(pool)))
+        names += rng.sample(pool, min(int(size) if size else n, len(pool)))
     return names
 
 
