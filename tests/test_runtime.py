@@ -70,3 +70,32 @@ def test_the_c_models_of_every_shipped_system_compile_cleanly(name, tmp_path):
                                "-Wno-unused-variable", "-Wno-unused-parameter",
                                "-fsyntax-only", str(path)], capture_output=True, text=True)
         assert done.returncode == 0, done.stderr
+
+
+def test_step_integral_closed_form_and_fallback():
+    """sin(w t) integrates exactly over [t, t + h] (w taken non-zero); a regressor sympy
+    cannot integrate (sin(sin t)) and one whose integral needs a case distinction (t**a:
+    a = -1) fall back to h phi(t); a constant gives h times it."""
+    import sympy as sp
+
+    t, h, w, a = sp.symbols("t step_size w a", real=True)
+    exact = runtime._step_integral(sp.sin(w * t), t, h)
+    assert sp.simplify(exact - (sp.cos(w * t) - sp.cos(w * (t + h))) / w) == 0
+    assert exact.free_symbols == {t, h, w}                  # the parameters are given back
+    assert runtime._step_integral(sp.sin(sp.sin(t)), t, h) == h * sp.sin(sp.sin(t))
+    assert runtime._step_integral(t ** a, t, h) == h * t ** a
+    assert runtime._step_integral(sp.Integer(3), t, h) == 3 * h
+
+
+def test_a_coordinate_without_text_is_described_by_its_name():
+    """The plant's state table: the description's text of q1, q2, or "coordinate <name>"."""
+    import tomllib
+
+    from controller import symbolic
+
+    data = tomllib.loads((SYSTEMS / "iwip.toml").read_text())
+    del data["coordinates"]["q2"]
+    rows = runtime.plant_parts(symbolic.design(system.from_dict(data, "x")))
+    state = {row[0]: row[2] for row in rows.tables["STATE"]}
+    assert state["q1"] == "pendulum angle from upright, theta1 [rad]"
+    assert state["q2"] == "coordinate q2"
