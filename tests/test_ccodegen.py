@@ -121,7 +121,7 @@ def test_refusals_name_the_culprit(build, message):
 
 
 def test_an_expression_c_cannot_write_is_refused():
-    with pytest.raises(codegen.CodegenError, match=r"^cannot write F\(x\) as C: "):
+    with pytest.raises(codegen.CodegenError, match=r"^cannot write F\(x\) as C: Unsupported by "):
         ccodegen.c_model([k], [codegen.method("f", (x,), [sp.Function("F")(x)])])
 
 
@@ -242,3 +242,12 @@ def test_what_c_cannot_compute_as_python_does_is_refused(expr, message):
     with pytest.raises(codegen.CodegenError) as err:
         ccodegen.c_model([k], [codegen.method("f", (x,), [expr])])
     assert str(err.value) == message
+
+
+def test_the_c_printer_refuses_names_c_does_not_define():
+    """sympy writes a Sum as a call of Sum over its bound index: both names are foreign."""
+    i = sp.Symbol("i")
+    with pytest.raises(codegen.CodegenError) as err:
+        ccodegen._CPrinter().doprint(sp.Sum(x ** i, (i, 0, 3)))
+    assert str(err.value) == ("cannot write Sum(x**i, (i, 0, 3)) as C: it prints as "
+                              "Sum(pow(x, i), (i, 0, 3)), which needs Sum, i")

@@ -349,8 +349,10 @@ def test_an_unknown_unit_is_named_where_it_is_written(key, where):
     from fmu_src.fmu_common import UNITS
 
     d = symbolic.design(system.from_dict(_fj(**{key: "furlong"}), "<unit>"))
-    build = runtime.plant_module if where.startswith("[parameters]") else runtime.controller_module
-    with pytest.raises(codegen.CodegenError) as err:
-        build(d)
-    assert str(err.value) == (f"{where}: unit 'furlong' has no definition (known: "
-                              f"{', '.join(sorted(UNITS))})")
+    builds = [runtime.controller_module]          # a parameter: both models (J_l is in both)
+    builds += [runtime.plant_module] if where.startswith("[parameters]") else []
+    for build in builds:
+        with pytest.raises(codegen.CodegenError) as err:
+            build(d)
+        assert str(err.value) == (f"{where}: unit 'furlong' has no definition (known: "
+                                  f"{', '.join(sorted(UNITS))})")
