@@ -525,8 +525,6 @@ class _Rk4Program:
     used: set
     pre: list
     body: list
-    used_states: list
-    uses_time: bool
 
 
 def _rk4_program(m, levels0, consts, printer):
@@ -549,12 +547,7 @@ def _rk4_program(m, levels0, consts, printer):
         stage_syms |= e.free_symbols
     for e in x_red:
         stage_syms |= e.free_symbols
-    t_syms = set()
-    for s, e in t_temps:
-        t_syms |= e.free_symbols
-    for e in t_red:
-        t_syms |= e.free_symbols
-    uses_time = t in stage_syms or t in t_syms
+    uses_time = bool(t_entries) or t in stage_syms     # (a level-2 entry is a function of t)
     used_states = [j for j, x in enumerate(states) if x in stage_syms]
 
     pre = []
@@ -565,11 +558,8 @@ def _rk4_program(m, levels0, consts, printer):
 
     def time_block(tname):
         sub = {t: sp.Symbol(tname)}
-        out = []
-        if t_entries:
-            out += [(s.name, P(e.xreplace(sub))) for s, e in t_temps]
-            out += [(s.name, P(e.xreplace(sub))) for (s, _), e in zip(t_entries, t_red)]
-        return out
+        return ([(s.name, P(e.xreplace(sub))) for s, e in t_temps]
+                + [(s.name, P(e.xreplace(sub))) for (s, _), e in zip(t_entries, t_red)])
 
     def stage(k, tname):
         sub = {x: (x if k == 1 else sp.Symbol(f"_y{j}")) for j, x in enumerate(states)}
@@ -608,7 +598,7 @@ def _rk4_program(m, levels0, consts, printer):
         body += stage(k, "_t2" if k < 4 else "_t3")
     body += [(x.name, f"{x.name} + _sixth * (_f1_{j} + 2.0 * (_f2_{j} + _f3_{j}) + _f4_{j})")
              for j, x in enumerate(states)]
-    return _Rk4Program(levels, used, pre, body, used_states, uses_time)
+    return _Rk4Program(levels, used, pre, body)
 
 
 def _rk4_lines(m, levels0, consts):
