@@ -169,3 +169,14 @@ def test_closed_loop_eigenvalues_leave_out_the_disturbance():
     d = symbolic.design(system.from_dict(data, "iwip with a state-dependent disturbance"))
     np.testing.assert_allclose(np.sort_complex(d.eigenvalues({"A": 0.5, "w": 0.0})),
                                _hand_closed_loop_eigenvalues({}, {}), rtol=1e-6)
+
+
+def test_numeric_of_a_scalar_and_of_a_matrix(iwip, hand):
+    """``numeric`` gives a float for a scalar (V at a state against the hand b g (cos q1 +
+    1)) and an array for a matrix (Md against the hand design)."""
+    s, v = iwip.system, iwip.values()
+    at = {**v, s.q[0]: 0.3, s.q[1]: 2.0}
+    value = iwip.numeric(s.V, at)
+    assert isinstance(value, float)
+    assert value == pytest.approx(hand.bg * (np.cos(0.3) + 1.0), rel=1e-12)
+    np.testing.assert_allclose(iwip.numeric(s.Md, v), np.array(hand.Md), rtol=1e-12)
