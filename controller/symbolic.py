@@ -190,10 +190,7 @@ def design(system):
         if not (mat - mat.T).is_zero_matrix:
             raise DesignFailure(f"{path}: {name} must be symmetric ({name} - {name}^T = "
                                 f"{(mat - mat.T).tolist()})")
-    _constant(s.G, q, p, "G", path)
-    if m != n - 1:
-        raise DesignFailure(f"{path}: underactuation degree must be one: G is {n} x {m}, "
-                            f"so the degree is {n - m}")
+    _constant(s.G, q, p, "G", path)            # (m = n - 1: checked by the loader)
     if s.G.rank() != m:
         raise DesignFailure(f"{path}: G must have full column rank {m} (rank {s.G.rank()})")
     Minv = s.M.inv()

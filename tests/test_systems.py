@@ -281,6 +281,24 @@ BAD = [
     ("one model name for both FMUs",
      lambda: _fj(**{"fmus": {"plant": "Arm", "controller": "Arm"}}),
      system.DescriptionError, "[fmus] plant and controller need different names"),
+    ("an inertia that depends on q",
+     lambda: _fj(**{"model.M": [["J_l + q2**2", "0"], ["0", "J_h"]]}),
+     symbolic.DesignFailure, "<an inertia that depends on q>: M must be constant (it depends on q2)"),
+    ("a closed-loop inertia that depends on p",
+     lambda: _fj(**{"design.Md": [["m1 + p1**2", "m2"], ["m2", "m3"]]}),
+     symbolic.DesignFailure, "Md must be constant (it depends on p1)"),
+    ("an input matrix that depends on q", lambda: _fj(**{"model.G": [["0"], ["cos(q1)"]]}),
+     symbolic.DesignFailure, "G must be constant (it depends on q1)"),
+    ("an input matrix of rank zero", lambda: _fj(**{"model.G": [["0"], ["0"]]}),
+     symbolic.DesignFailure, "G must have full column rank 1 (rank 0)"),
+    ("friction not linear in its theta",
+     lambda: _fj(**{"model.R": [["0", "0"], ["0", "b_m**2"]],
+                    "uncertainty": [{"kind": "friction", "theta": "b_m"}]}),
+     symbolic.DesignFailure, "uncertainty 1 (friction, theta = b_m): R must be linear in b_m"),
+    ("a potential perturbation not linear in its theta",
+     lambda: _fj(**{"model.dV": "b_m**2*cos(q1)",
+                    "uncertainty": [{"kind": "potential", "theta": "b_m"}]}),
+     symbolic.DesignFailure, "uncertainty 1 (potential, theta = b_m): dV must be linear in b_m"),
     ("an expression naming an unknown symbol",
      lambda: _fj(**{"model.V": "mgh*(1 - cos(q1)) + K/2*(q1 - q2)**2"}),
      system.DescriptionError, "[model] V: 'mgh*(1 - cos(q1)) + K/2*(q1 - q2)**2' names unknown K"),
@@ -356,3 +374,14 @@ def test_an_unknown_unit_is_named_where_it_is_written(key, where):
             build(d)
         assert str(err.value) == (f"{where}: unit 'furlong' has no definition (known: "
                                   f"{', '.join(sorted(UNITS))})")
+
+
+def test_a_matched_potential_perturbation_gets_the_regressor_of_3_27():
+    """dV = theta q2**2 / 2 on the actuated coordinate of the flexible joint (G = e2): by
+    (3.27), Phi = -d/dtheta (G^T G)^-1 G^T grad dV = -q2, and (3.25) holds."""
+    data = _fj(**{"model.dV": "b_m*q2**2/2",
+                  "uncertainty": [{"kind": "potential", "theta": "b_m"}]})
+    d = symbolic.design(system.from_dict(data, "<potential>"))
+    (reg,) = d.regressors.values()
+    q2 = d.system.q[1]
+    assert reg.kind == "potential" and sp.simplify(reg.Phi[0] + q2) == 0
