@@ -21,7 +21,7 @@ import tomllib
 
 try:                                   # sympy: the extra [design]; without it this module
     import sympy as sp                 # still gives DescriptionError and a clear message
-    from sympy.parsing.sympy_parser import parse_expr, standard_transformations
+    from sympy.parsing.sympy_parser import parse_expr
 except ImportError:
     sp = None
 
@@ -167,8 +167,7 @@ class _Reader:
         local = {k: v for k, v in self.names.items() if v is not None}
         local.update(extra or {})
         try:
-            value = parse_expr(text, local_dict=local, global_dict=dict(_PARSER_GLOBALS),
-                               transformations=standard_transformations, evaluate=True)
+            value = parse_expr(text, local_dict=local, global_dict=dict(_PARSER_GLOBALS))
         except Exception as err:
             self.fail(f"{where}: cannot parse {text!r} ({type(err).__name__}: {err})")
         unknown = {s.name for s in getattr(value, "free_symbols", ())} - set(local)

@@ -299,6 +299,15 @@ BAD = [
      lambda: _fj(**{"model.dV": "b_m**2*cos(q1)",
                     "uncertainty": [{"kind": "potential", "theta": "b_m"}]}),
      symbolic.DesignFailure, "uncertainty 1 (potential, theta = b_m): dV must be linear in b_m"),
+    ("a ragged matrix", lambda: _fj(**{"model.R": [["0", "0"], ["b_m"]]}),
+     system.DescriptionError, "[model] R must be a list of equally long rows"),
+    ("an unknown key in a parameter",
+     lambda: _fj(**{"parameters.J_l": {"value": 1.0, "colour": "red"}}),
+     system.DescriptionError, "unknown key(s) colour in [parameters] J_l (known: description, "
+                              "rule, unit, value)"),
+    ("a derived quantity that is not a name",
+     lambda: _fj(**{"design.derived": {"2x": "1"}}),
+     system.DescriptionError, "[design.derived]: '2x' is not a name"),
     ("an expression naming an unknown symbol",
      lambda: _fj(**{"model.V": "mgh*(1 - cos(q1)) + K/2*(q1 - q2)**2"}),
      system.DescriptionError, "[model] V: 'mgh*(1 - cos(q1)) + K/2*(q1 - q2)**2' names unknown K"),
@@ -385,3 +394,12 @@ def test_a_matched_potential_perturbation_gets_the_regressor_of_3_27():
     (reg,) = d.regressors.values()
     q2 = d.system.q[1]
     assert reg.kind == "potential" and sp.simplify(reg.Phi[0] + q2) == 0
+
+
+def test_numbers_in_a_description_keep_their_type_and_text_defaults():
+    """A TOML number in an expression is taken as written (0.25 a Float, 2 an Integer); a
+    parameter without unit or description has unit "1" and description ""."""
+    data = _fj(**{"model.M": [[0.25, 0], [0, 2]], "parameters.J_l": {"value": 1.0}})
+    s = system.from_dict(data, "<numbers>")
+    assert s.M == sp.Matrix([[sp.Float(0.25), 0], [0, 2]]) and s.M[1, 1].is_Integer
+    assert (s.parameters["J_l"].unit, s.parameters["J_l"].description) == ("1", "")
