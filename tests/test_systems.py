@@ -265,7 +265,12 @@ BAD = [
      symbolic.DesignFailure, "uncertainty 1 (friction, theta = b_l): the unmatched part (3.25)"),
     ("a measured coordinate that is not linear in q",
      lambda: _fj(**{"measured": {"a": {"q": "q1"}, "b": {"q": "sin(q2)"}}}),
-     system.DescriptionError, "[measured] coordinates must be linear in q"),
+     system.DescriptionError, "<a measured coordinate that is not linear in q>: [measured] "
+                              "coordinates must be linear in q with constant coefficients"),
+    ("a measured coordinate that is not a table",
+     lambda: _fj(**{"measured": {"a": "q1", "b": {"q": "q2"}}}),
+     system.DescriptionError, "<a measured coordinate that is not a table>: [measured] a needs "
+                              "{ q = \"expression of q1, q2\" }"),
     ("measured coordinates that do not determine q",
      lambda: _fj(**{"measured": {"a": {"q": "q1 - q2"}, "b": {"q": "2*q2 - 2*q1"}}}),
      system.DescriptionError, "[measured] coordinates do not determine q"),
@@ -300,14 +305,15 @@ BAD = [
                     "uncertainty": [{"kind": "potential", "theta": "b_m"}]}),
      symbolic.DesignFailure, "uncertainty 1 (potential, theta = b_m): dV must be linear in b_m"),
     ("a ragged matrix", lambda: _fj(**{"model.R": [["0", "0"], ["b_m"]]}),
-     system.DescriptionError, "[model] R must be a list of equally long rows"),
+     system.DescriptionError, "<a ragged matrix>: [model] R must be a list of equally long rows"),
     ("an unknown key in a parameter",
      lambda: _fj(**{"parameters.J_l": {"value": 1.0, "colour": "red"}}),
-     system.DescriptionError, "unknown key(s) colour in [parameters] J_l (known: description, "
-                              "rule, unit, value)"),
+     system.DescriptionError, "<an unknown key in a parameter>: unknown key(s) colour in "
+                              "[parameters] J_l (known: description, rule, unit, value)"),
     ("a derived quantity that is not a name",
      lambda: _fj(**{"design.derived": {"2x": "1"}}),
-     system.DescriptionError, "[design.derived]: '2x' is not a name"),
+     system.DescriptionError, "<a derived quantity that is not a name>: [design.derived]: "
+                              "'2x' is not a name"),
     ("an expression naming an unknown symbol",
      lambda: _fj(**{"model.V": "mgh*(1 - cos(q1)) + K/2*(q1 - q2)**2"}),
      system.DescriptionError, "[model] V: 'mgh*(1 - cos(q1)) + K/2*(q1 - q2)**2' names unknown K"),
@@ -316,8 +322,11 @@ BAD = [
 
 @pytest.mark.parametrize("label, make, error, words", BAD, ids=[b[0] for b in BAD])
 def test_a_bad_description_gives_one_clear_error(label, make, error, words):
-    with pytest.raises(error, match=re.escape(words)):
+    """``words`` is in the message; where it starts with the path ``<label>``, it is the
+    whole message."""
+    with pytest.raises(error, match=re.escape(words)) as err:
         symbolic.design(system.from_dict(make(), f"<{label}>")).check()
+    assert not words.startswith(f"<{label}>") or str(err.value) == words
 
 
 # Gaps found by these tests and fixed in the loader and the designer.
@@ -398,8 +407,11 @@ def test_a_matched_potential_perturbation_gets_the_regressor_of_3_27():
 
 def test_numbers_in_a_description_keep_their_type_and_text_defaults():
     """A TOML number in an expression is taken as written (0.25 a Float, 2 an Integer); a
-    parameter without unit or description has unit "1" and description ""."""
-    data = _fj(**{"model.M": [[0.25, 0], [0, 2]], "parameters.J_l": {"value": 1.0}})
+    parameter without unit or description has unit "1" and description "", a measured
+    coordinate without description "". """
+    data = _fj(**{"model.M": [[0.25, 0], [0, 2]], "parameters.J_l": {"value": 1.0},
+                  "measured": {"a": {"q": "q1"}, "b": {"q": "q2", "description": "motor"}}})
     s = system.from_dict(data, "<numbers>")
+    assert [m.description for m in s.measured] == ["", "motor"]
     assert s.M == sp.Matrix([[sp.Float(0.25), 0], [0, 2]]) and s.M[1, 1].is_Integer
     assert (s.parameters["J_l"].unit, s.parameters["J_l"].description) == ("1", "")
