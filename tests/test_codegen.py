@@ -587,7 +587,7 @@ def test_bench_step_calls_what_it_times(state_arg, monkeypatch):
 
     monkeypatch.setattr(plant_model, "Integrator", CountingIntegrator)
     start = time.perf_counter()
-    out = codegen.bench_step(Counting, repeat=3, number=4)
+    out = codegen.bench_step(Counting, repeat=3, number=200)
     wall = time.perf_counter() - start
     x0 = (0.2, 0.1, 0.01, -0.02)
     packed = (0.3, x0, 0.1, 1e-3)
@@ -596,9 +596,9 @@ def test_bench_step_calls_what_it_times(state_arg, monkeypatch):
     assert calls[0] == hand_calls[0] == ("params", IWIPParameters())
     keys = {"hand", "generated", "ratio"} | (set() if packs else {"generated_unpacked"})
     assert set(out) == keys
-    assert calls[1:] == [packed if packs else unpacked] * (3 * 4 * (len(keys) - 2))
-    assert hand_calls[1:] == [packed] * (3 * 4)
-    assert all(0.0 < out[k] and 3 * 4 * out[k] < wall for k in keys - {"ratio"})
+    assert calls[1:] == [packed if packs else unpacked] * (3 * 200 * (len(keys) - 2))
+    assert hand_calls[1:] == [packed] * (3 * 200)
+    assert all(0.0 < out[k] and 3 * 200 * out[k] < wall for k in keys - {"ratio"})
     assert out["ratio"] == out["generated"] / out["hand"]
     calls.clear()
     codegen.bench_step(Counting, IWIPParameters(A=0.8), repeat=1, number=1)
