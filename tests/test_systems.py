@@ -415,3 +415,53 @@ def test_numbers_in_a_description_keep_their_type_and_text_defaults():
     assert [m.description for m in s.measured] == ["", "motor"]
     assert s.M == sp.Matrix([[sp.Float(0.25), 0], [0, 2]]) and s.M[1, 1].is_Integer
     assert (s.parameters["J_l"].unit, s.parameters["J_l"].description) == ("1", "")
+
+
+def _without(data, key):
+    *path, last = key.split(".")
+    table = data
+    for part in path:
+        table = table[part]
+    del table[last]
+    return data
+
+
+LOADER_REFUSALS = [
+    (lambda: _fj(colour=1), "unknown key(s) colour"),
+    (lambda: _fj(name="my arm"), "name 'my arm' must be an identifier (letters, digits, _): "
+                                 "it names the FMUs and the generated modules"),
+    (lambda: _fj(**{"coordinates.q": "q1"}), "[coordinates] q must be a list of names"),
+    (lambda: _fj(**{"coordinates.p": ["p1"]}), "[coordinates] p must have as many names as q"),
+    (lambda: _fj(**{"coordinates.equilibrium": [0]}),
+     "[coordinates] equilibrium must be 2 numbers"),
+    (lambda: _fj(fmus={"plant": "1Arm"}),
+     "[fmus] plant = '1Arm' must be an identifier (the FMU's model name)"),
+    (lambda: _without(_fj(), "model.V"), "[model] needs V"),
+    (lambda: _fj(**{"model.M": [["J_l"]]}), "[model] M must be 2 x 2, not 1 x 1"),
+    (lambda: _fj(**{"model.G": [["0"], ["1"], ["0"]]}),
+     "[model] G must have 2 rows (one per coordinate), not 3"),
+    (lambda: _fj(**{"model.inputs": ["tau", "tau2"]}),
+     "[model] inputs must name the 1 columns of G"),
+    (lambda: _fj(**{"model.disturbance": ["0", "0"]}),
+     "[model] disturbance must be a list of 1 expressions"),
+    (lambda: _without(_fj(), "design.Md"), "[design] needs Md"),
+    (lambda: _fj(**{"design.Md": [["m1"]]}), "[design] Md must be 2 x 2, not 1 x 1"),
+    (lambda: _fj(**{"design.Kv": [["1", "0"], ["0", "1"]]}),
+     "[design] Kv must be 1 x 1, not 2 x 2"),
+    (lambda: _fj(uncertainty=["x"]), "[[uncertainty]] 1 must be a table"),
+    (lambda: _fj(uncertainty=[{"kind": "wind", "theta": "b_m"}]),
+     "[[uncertainty]] 1: kind 'wind' must be one of input, friction, inertia, potential"),
+    (lambda: _fj(uncertainty=[{"kind": "friction"}]),
+     "[[uncertainty]] 1: theta must name the estimated parameter"),
+    (lambda: _fj(uncertainty=[{"kind": "input", "theta": "A"}]),
+     "[[uncertainty]] 1: an input disturbance needs regressor = \"...\" (in t)"),
+    (lambda: _fj(uncertainty=[{"kind": "friction", "theta": "zz"}]),
+     "[[uncertainty]] 1: theta 'zz' must be a parameter"),
+]
+
+
+@pytest.mark.parametrize("make, message", LOADER_REFUSALS, ids=[m for _, m in LOADER_REFUSALS])
+def test_the_loader_refuses_with_the_whole_message(make, message):
+    with pytest.raises(system.DescriptionError) as err:
+        system.from_dict(make(), "<x>")
+    assert str(err.value) == f"<x>: {message}"
