@@ -180,3 +180,14 @@ def test_numeric_of_a_scalar_and_of_a_matrix(iwip, hand):
     assert isinstance(value, float)
     assert value == pytest.approx(hand.bg * (np.cos(0.3) + 1.0), rel=1e-12)
     np.testing.assert_allclose(iwip.numeric(s.Md, v), np.array(hand.Md), rtol=1e-12)
+
+
+def test_energy_shaping_part_is_the_hand_one(iwip, hand):
+    """u_es (the law without damping injection) = gamma1 sin q1 + Kp (q2 + gamma2 q1), (4.15)
+    with Kv = 0, at random states."""
+    s, v = iwip.system, iwip.values()
+    g = hand.gains
+    for q1, q2, *_ in _states(8):
+        at = {**v, s.q[0]: q1, s.q[1]: q2}
+        assert iwip.numeric(iwip.u_es[0], at) == pytest.approx(
+            g.gamma1 * np.sin(q1) + g.Kp * (q2 + g.gamma2 * q1), rel=1e-10, abs=1e-12)

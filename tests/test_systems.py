@@ -457,6 +457,8 @@ LOADER_REFUSALS = [
      "[[uncertainty]] 1: an input disturbance needs regressor = \"...\" (in t)"),
     (lambda: _fj(uncertainty=[{"kind": "friction", "theta": "zz"}]),
      "[[uncertainty]] 1: theta 'zz' must be a parameter"),
+    (lambda: _fj(**{"parameters.z1": {"value": 1.0}}),
+     "[parameters]: name 'z1' is used twice or reserved"),
 ]
 
 
@@ -465,3 +467,11 @@ def test_the_loader_refuses_with_the_whole_message(make, message):
     with pytest.raises(system.DescriptionError) as err:
         system.from_dict(make(), "<x>")
     assert str(err.value) == f"<x>: {message}"
+
+
+def test_momentum_names_are_the_descriptions_or_p1_p2():
+    named = system.from_dict(_fj(**{"coordinates.p": ["h1", "h2"]}), "<p>")
+    assert [x.name for x in named.p] == ["h1", "h2"]
+    data = _fj()
+    data["coordinates"].pop("p", None)
+    assert [x.name for x in system.from_dict(data, "<p>").p] == ["p1", "p2"]
