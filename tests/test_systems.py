@@ -459,6 +459,18 @@ LOADER_REFUSALS = [
      "[[uncertainty]] 1: theta 'zz' must be a parameter"),
     (lambda: _fj(**{"parameters.z1": {"value": 1.0}}),
      "[parameters]: name 'z1' is used twice or reserved"),
+    (lambda: _fj(**{"model.M": [["J_l", "xx"], ["xx", "J_h"]]}),
+     "[model] M[0][1]: 'xx' names unknown xx"),
+    (lambda: _fj(**{"design.Md": [["yy", "m2"], ["m2", "m3"]]}),
+     "[design] Md[0][0]: 'yy' names unknown yy"),
+    (lambda: _fj(**{"design.Phi": "kappa*zz"}), "[design] Phi: 'kappa*zz' names unknown zz"),
+    (lambda: _fj(**{"design.Kv": [["vv"]]}), "[design] Kv[0][0]: 'vv' names unknown vv"),
+    (lambda: _fj(uncertainty=[{"kind": "input", "theta": "A", "regressor": "sin(v*t)"}]),
+     "[[uncertainty]] 1 regressor: 'sin(v*t)' names unknown v"),
+    (lambda: _fj(**{"coordinates.equilibrium": "0"}),
+     "[coordinates] equilibrium must be 2 numbers"),
+    (_three_dof, "[model] G is 3 x 1: the underactuation degree must be one (m = n - 1 = 2 "
+                 "inputs), not 2"),
 ]
 
 
@@ -475,3 +487,24 @@ def test_momentum_names_are_the_descriptions_or_p1_p2():
     data = _fj()
     data["coordinates"].pop("p", None)
     assert [x.name for x in system.from_dict(data, "<p>").p] == ["p1", "p2"]
+
+
+def test_three_coordinates_and_two_inputs_get_z1_z2_and_u1_u2():
+    """n = 3, m = 2 (the motor and a second actuator): the free coordinates are z1, z2 (Phi
+    may use both) and the inputs, unnamed, are u1, u2."""
+    data = _three_dof()
+    data["model"]["G"] = [["0", "0"], ["1", "0"], ["0", "1"]]
+    data["model"].pop("inputs", None)
+    data["model"]["disturbance"] = ["0", "0"]
+    data["design"]["Kv"] = [["1", "0"], ["0", "1"]]
+    data["uncertainty"] = []
+    s = system.from_dict(data, "<two inputs>")
+    assert s.inputs == ("u1", "u2")
+    assert {x.name for x in s.Phi.free_symbols} >= {"z1", "z2"}
+
+
+def test_uncertainty_descriptions_are_kept_or_empty():
+    s = system.from_dict(_fj(uncertainty=[
+        {"kind": "friction", "theta": "b_m", "description": "motor friction"},
+        {"kind": "input", "theta": "A", "regressor": "sin(w*t)"}]), "<x>")
+    assert [c.description for c in s.uncertainty] == ["motor friction", ""]
