@@ -150,14 +150,19 @@ def assert_close(a, b, rtol=RTOL, scale=0.0, what=""):
     return err
 
 
+#: keyword arguments of IWIPParameters; the objects are made in the tests, not at import
+#: (a mutation run imports the tests before it applies a mutant)
 CASES = {
-    "nominal": IWIPParameters(),
-    "sim2": IWIPParameters(A=0.8, w=1.0),
-    "friction": IWIPParameters(r1=0.001, r2=0.02),         # substeps shrink to 1.97e-4 s
-    "inertia": IWIPParameters(dM11=15.0, dM12=2.8898, dM22=0.5567, B=0.05),
-    "all": IWIPParameters(r1=0.002, r2=0.0017, A=0.3, w=2.5, dM11=-3.0, dM12=1.1,
-                          dM22=-20.0, B=-0.04),
+    "nominal": {},
+    "sim2": dict(A=0.8, w=1.0),
+    "friction": dict(r1=0.001, r2=0.02),                  # substeps shrink to 1.97e-4 s
+    "inertia": dict(dM11=15.0, dM12=2.8898, dM22=0.5567, B=0.05),
+    "all": dict(r1=0.002, r2=0.0017, A=0.3, w=2.5, dM11=-3.0, dM12=1.1, dM22=-20.0, B=-0.04),
 }
+
+
+def case(name):
+    return IWIPParameters(**CASES[name])
 
 
 def random_parameters(rng):
@@ -174,7 +179,7 @@ def random_parameters(rng):
 
 def parameter_sets():
     rng = random.Random(7)
-    return list(CASES.values()) + [random_parameters(rng) for _ in range(6)]
+    return [case(n) for n in CASES] + [random_parameters(rng) for _ in range(6)]
 
 
 def samples(rng, n):
@@ -236,23 +241,23 @@ def test_generated_plant_matches_hand_code(params):
 
 def test_generated_step_is_bit_identical_for_the_nominal_plant():
     """Where the expression order allows (no friction, no dM), the floats are the same."""
-    *_, same, total = plant_differences(iwip_class(), CASES["nominal"], n=60)
+    *_, same, total = plant_differences(iwip_class(), case("nominal"), n=60)
     assert same == total
-    *_, same, total = plant_differences(iwip_class(), CASES["sim2"], n=60)
+    *_, same, total = plant_differences(iwip_class(), case("sim2"), n=60)
     assert same == total
 
 
 def test_state_as_one_argument_is_a_drop_in_for_integrator():
     cls = iwip_class(state_arg="x")
     assert cls.STATE_ARG == "x" and cls.STATES == ("q1", "q2", "p1", "p2")
-    for params in CASES.values():
+    for params in map(case, CASES):
         gen, hand = cls.from_params(params), Integrator(params)
         for tt, x, uu in samples(random.Random(3), 10):
             assert_close(gen.step(tt, x, uu, 1e-3), hand.step(tt, x, uu, 1e-3))
 
 
 def test_from_params_takes_mappings_and_keywords():
-    p = CASES["all"]
+    p = case("all")
     values = {n: getattr(p, n) for n in iwip_class().PARAMETERS}
     a, b = iwip_class().from_params(values), iwip_class()(**values)
     x = (0.3, 1.0, 0.02, -0.1)
@@ -282,21 +287,21 @@ def test_substep_rule_and_refusals_match_integrator():
         assert str(gen_error.value) == str(hand_error.value)
 
 
-@pytest.mark.parametrize("flip, case", [("G2", "nominal"), ("r2", "friction"),
-                                        ("dM12", "inertia")])
-def test_a_sign_flip_in_the_plant_is_caught(flip, case):
+@pytest.mark.parametrize("flip, case_name", [("G2", "nominal"), ("r2", "friction"),
+                                             ("dM12", "inertia")])
+def test_a_sign_flip_in_the_plant_is_caught(flip, case_name):
     """The same comparisons fail, far beyond the tolerance, on a deliberately wrong rhs."""
-    err_rhs, err_out, err_step, same, _ = plant_differences(iwip_class(flip), CASES[case],
+    err_rhs, err_out, err_step, same, _ = plant_differences(iwip_class(flip), case(case_name),
                                                             n=10)
     assert err_rhs > 1e3 * RTOL and err_step > 1e3 * RTOL and same == 0
     with pytest.raises(AssertionError):
-        assert_close(iwip_class(flip).from_params(CASES[case]).step(1.0, 0.2, 1.0, 0.05, -0.1,
+        assert_close(iwip_class(flip).from_params(case(case_name)).step(1.0, 0.2, 1.0, 0.05, -0.1,
                                                                     0.3, 1e-3),
-                     Integrator(CASES[case]).step(1.0, (0.2, 1.0, 0.05, -0.1), 0.3, 1e-3))
+                     Integrator(case(case_name)).step(1.0, (0.2, 1.0, 0.05, -0.1), 0.3, 1e-3))
     # the unflipped class passes the very same check
-    assert_close(iwip_class().from_params(CASES[case]).step(1.0, 0.2, 1.0, 0.05, -0.1, 0.3,
+    assert_close(iwip_class().from_params(case(case_name)).step(1.0, 0.2, 1.0, 0.05, -0.1, 0.3,
                                                             1e-3),
-                 Integrator(CASES[case]).step(1.0, (0.2, 1.0, 0.05, -0.1), 0.3, 1e-3))
+                 Integrator(case(case_name)).step(1.0, (0.2, 1.0, 0.05, -0.1), 0.3, 1e-3))
 
 
 # -- the controller --------------------------------------------------------------------------

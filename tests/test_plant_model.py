@@ -10,11 +10,13 @@ from scipy.integrate import solve_ivp
 from plant_model import Integrator, IWIPParameters, ParameterError, energy, rhs, velocities
 from plant_model.dynamics import MAX_SUBSTEPS
 
+#: keyword arguments of IWIPParameters; the objects are made in the tests, not at import
+#: (a mutation run imports the tests before it applies a mutant)
 CASES = {
-    "nominal": IWIPParameters(),
-    "disturbance": IWIPParameters(A=0.8, w=1.0),
-    "friction": IWIPParameters(r1=0.001, r2=0.02),
-    "inertia": IWIPParameters(dM11=15.0, dM12=2.8898, dM22=0.5567, B=0.05),
+    "nominal": {},
+    "disturbance": dict(A=0.8, w=1.0),
+    "friction": dict(r1=0.001, r2=0.02),
+    "inertia": dict(dM11=15.0, dM12=2.8898, dM22=0.5567, B=0.05),
 }
 
 
@@ -48,7 +50,7 @@ def test_rhs_signs_match_equation_4_2():
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_one_step_error_below_1e_10(case):
     """One 1 ms step with u held, against DOP853 at rtol 1e-13: measured <= 2e-12."""
-    params = CASES[case]
+    params = IWIPParameters(**CASES[case])
     integ = Integrator(params)
     rng = np.random.default_rng(1)
     worst = 0.0
@@ -71,7 +73,7 @@ def test_ten_second_run_against_solve_ivp():
     """
     from controller import IDAPBCDesign
 
-    params, design = CASES["disturbance"], IDAPBCDesign()
+    params, design = IWIPParameters(**CASES["disturbance"]), IDAPBCDesign()
     integ = Integrator(params)
     x = ref = (0.2, 0.0, 0.0, 0.0)
     h = 1e-3
@@ -90,7 +92,7 @@ def test_ten_second_run_against_solve_ivp():
 def test_free_fall_over_ten_seconds_stays_accurate():
     """Outside the operating range (u = 0, the disturbed pendulum spins up to q1 = -115 rad):
     the error relative to the state size stays below 1e-8 (measured 1.3e-9)."""
-    params = CASES["disturbance"]
+    params = IWIPParameters(**CASES["disturbance"])
     integ = Integrator(params)
     x, h = (0.2, 0.0, 0.0, 0.0), 1e-3
     for k in range(10000):
