@@ -833,3 +833,6 @@ def test_a_rate_of_every_parameter_sets_the_substep():
     cls = codegen.compile_source(codegen.python_class("R", [_k], [codegen.rk4_step_method(
         _t, (_x,), (), [-_k * _x], rate=_k)]))["R"]
     assert cls(50.0).max_substep == 0.01 / 50.0 and cls(5.0).max_substep == 1e-3
+    faster = codegen.compile_source(codegen.python_class("R", [_k], [codegen.rk4_step_method(
+        _t, (_x,), (), [-_k * _x], rate=_k, rate_factor=0.5)]))["R"]
+    assert faster(5000.0).max_substep == 0.5 / 5000.0          # rate_factor / rate
