@@ -349,15 +349,21 @@ def test_a_two_dof_system_without_input_names_the_degree():
 
 
 def test_a_vanishing_characteristic_direction_is_named():
-    """Reaction wheel with Md = [[0.01, -0.01], [-0.01, 0.02]] > 0: lambda1 = (m1 + m2)/I1 =
-    0, so the designer's z = q2 - (lambda2/lambda1) q1 is undefined at these values."""
+    """Reaction wheel with Md = [[0.01, -0.01], [-0.01, 0.02]] > 0 given by free symbols
+    m1, m2, m3: lambda1 = (m1 + m2)/I1 = 0 at these values, and already at design time the
+    matching equation, in the symbols, has no closed-form integral along its characteristics
+    (the integrand is named)."""
     data = copy.deepcopy(_data("reaction_wheel"))
     data["design"]["gains"] = {"m1": {"value": 0.01}, "m2": {"value": -0.01},
                                "m3": {"value": 0.02}, "K1": {"value": 4e-6},
                                "Kv": {"value": 0.3}}
     data["design"]["derived"] = {}
-    with pytest.raises(symbolic.DesignFailure):         # at design time or at the check
+    with pytest.raises(symbolic.DesignFailure) as err:
         symbolic.design(system.from_dict(data, "<lambda1 = 0>")).check()
+    assert str(err.value) == (
+        "<lambda1 = 0>: the matching equation cannot be integrated in closed form along its "
+        "characteristics (integral of -g*mbar*sin(z + I_2*lambda_k*tau*(m1 + m2)/(I1*(m2 + "
+        "m3))) d tau)")
 
 
 @pytest.mark.parametrize("changes, words", [
