@@ -157,6 +157,8 @@ def test_closed_loop_eigenvalues_equal_the_hand_linearisation(iwip, overrides):
     params = {k: v for k, v in overrides.items() if k not in gains}
     np.testing.assert_allclose(np.sort_complex(iwip.eigenvalues(overrides)),
                                _hand_closed_loop_eigenvalues(params, gains), rtol=1e-6)
+    np.testing.assert_allclose(np.sort_complex(iwip.check(overrides)["closed_loop_eigenvalues"]),
+                               _hand_closed_loop_eigenvalues(params, gains), rtol=1e-6)
 
 
 def test_closed_loop_eigenvalues_leave_out_the_disturbance():
