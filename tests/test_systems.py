@@ -480,6 +480,13 @@ LOADER_REFUSALS = [
 ]
 
 
+def test_a_singular_closed_loop_inertia_is_refused():
+    with pytest.raises(symbolic.DesignFailure) as err:
+        symbolic.design(system.from_dict(_fj(**{"design.Md": [["m1", "m1"], ["m1", "m1"]]}),
+                                         "<x>"))
+    assert str(err.value) == "<x>: Md is singular (det(Md) = 0)"
+
+
 @pytest.mark.parametrize("make, message", LOADER_REFUSALS, ids=[m for _, m in LOADER_REFUSALS])
 def test_the_loader_refuses_with_the_whole_message(make, message):
     with pytest.raises(system.DescriptionError) as err:
