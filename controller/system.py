@@ -175,11 +175,11 @@ class _Reader:
             self.fail(f"{where}: {text!r} names unknown {', '.join(sorted(unknown))}")
         return value
 
-    def matrix(self, rows, where, shape=None, extra=None):
+    def matrix(self, rows, where, shape=None):
         if not (isinstance(rows, list) and rows and all(isinstance(r, list) for r in rows)
                 and len({len(r) for r in rows}) == 1):
             self.fail(f"{where} must be a list of equally long rows")
-        out = sp.Matrix([[self.expr(x, f"{where}[{i}][{j}]", extra) for j, x in enumerate(r)]
+        out = sp.Matrix([[self.expr(x, f"{where}[{i}][{j}]") for j, x in enumerate(r)]
                          for i, r in enumerate(rows)])
         if shape is not None and out.shape != shape:
             self.fail(f"{where} must be {shape[0]} x {shape[1]}, not "
