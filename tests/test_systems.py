@@ -454,6 +454,7 @@ LOADER_REFUSALS = [
     (lambda: _fj(**{"design.Md": [["m1"]]}), "[design] Md must be 2 x 2, not 1 x 1"),
     (lambda: _fj(**{"design.Kv": [["1", "0"], ["0", "1"]]}),
      "[design] Kv must be 1 x 1, not 2 x 2"),
+    (lambda: _fj(**{"design.Kv": [["1", "0"]]}), "[design] Kv must be 1 x 1, not 1 x 2"),
     (lambda: _fj(uncertainty=["x"]), "[[uncertainty]] 1 must be a table"),
     (lambda: _fj(uncertainty=[{"kind": "wind", "theta": "b_m"}]),
      "[[uncertainty]] 1: kind 'wind' must be one of input, friction, inertia, potential"),
