@@ -455,6 +455,10 @@ LOADER_REFUSALS = [
     (lambda: _fj(**{"design.Kv": [["1", "0"], ["0", "1"]]}),
      "[design] Kv must be 1 x 1, not 2 x 2"),
     (lambda: _fj(**{"design.Kv": [["1", "0"]]}), "[design] Kv must be 1 x 1, not 1 x 2"),
+    (lambda: _fj(**{"parameters.J_l": {"value": "big"}}),
+     "[parameters] J_l: value 'big' must be a number"),
+    (lambda: _fj(measured={"a": {"q": "q1", "colour": 1}, "b": {"q": "q2"}}),
+     "unknown key(s) colour in [measured] a (known: description, q)"),
     (lambda: _fj(uncertainty=["x"]), "[[uncertainty]] 1 must be a table"),
     (lambda: _fj(uncertainty=[{"kind": "wind", "theta": "b_m"}]),
      "[[uncertainty]] 1: kind 'wind' must be one of input, friction, inertia, potential"),
@@ -522,3 +526,9 @@ def test_uncertainty_descriptions_are_kept_or_empty():
         {"kind": "friction", "theta": "b_m", "description": "motor friction"},
         {"kind": "input", "theta": "A", "regressor": "sin(w*t)"}]), "<x>")
     assert [c.description for c in s.uncertainty] == ["motor friction", ""]
+
+
+def test_an_expression_that_does_not_parse_names_the_parser_error():
+    with pytest.raises(system.DescriptionError) as err:
+        system.from_dict(_fj(**{"model.V": "mgh*("}), "<x>")
+    assert str(err.value).startswith("<x>: [model] V: cannot parse 'mgh*(' (SyntaxError: ")
