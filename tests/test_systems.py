@@ -531,4 +531,4 @@ def test_uncertainty_descriptions_are_kept_or_empty():
 def test_an_expression_that_does_not_parse_names_the_parser_error():
     with pytest.raises(system.DescriptionError) as err:
         system.from_dict(_fj(**{"model.V": "mgh*("}), "<x>")
-    assert str(err.value).startswith("<x>: [model] V: cannot parse 'mgh*(' (SyntaxError: ")
+    assert str(err.value).startswith("<x>: [model] V: cannot parse 'mgh*(' (TokenError: ")
