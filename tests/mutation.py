@@ -75,17 +75,19 @@ def score(modules=None, names=None, root=MUTANTS):
         if not modules and len(status) == c["not run"]:
             continue                        # nothing of it run (or no mutants): left out
         total += c
-        run = len(status) - c["not run"] - c["no tests"]
-        caught = c["killed"] + c["timeout"]
-        rows.append((module, len(status), run, c["killed"], c["timeout"], c["survived"],
-                     c["no tests"], caught / run if run else None, wilson(caught, run)))
+        rows.append(_row(module, c))
     if len(rows) > 1:
-        n, c = sum(total.values()), total
-        run = n - c["not run"] - c["no tests"]
-        caught = c["killed"] + c["timeout"]
-        rows.append(("total", n, run, c["killed"], c["timeout"], c["survived"], c["no tests"],
-                     caught / run if run else None, wilson(caught, run)))
+        rows.append(_row("total", total))
     return rows
+
+
+def _row(name, counts):
+    """One row of :func:`score` from a Counter of statuses."""
+    c = counts
+    run = sum(c.values()) - c["not run"] - c["no tests"]
+    caught = c["killed"] + c["timeout"]
+    return (name, sum(c.values()), run, c["killed"], c["timeout"], c["survived"],
+            c["no tests"], caught / run if run else None, wilson(caught, run))
 
 
 def main(argv=None):

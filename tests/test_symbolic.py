@@ -153,12 +153,17 @@ def _hand_closed_loop_eigenvalues(params, gains, h=1e-6):
 def test_closed_loop_eigenvalues_equal_the_hand_linearisation(iwip, overrides):
     """At the defaults and with overrides of gains and plant parameters (by name, as the
     report's tools pass them)."""
-    gains = {k: v for k, v in overrides.items() if k in ("gamma1", "gamma2", "Kp", "Kv", "K1")}
+    from dataclasses import fields
+
+    from controller.design import Gains
+
+    gain_names = {f.name for f in fields(Gains)}
+    gains = {k: v for k, v in overrides.items() if k in gain_names}
     params = {k: v for k, v in overrides.items() if k not in gains}
-    np.testing.assert_allclose(np.sort_complex(iwip.eigenvalues(overrides)),
-                               _hand_closed_loop_eigenvalues(params, gains), rtol=1e-6)
+    hand = _hand_closed_loop_eigenvalues(params, gains)
+    np.testing.assert_allclose(np.sort_complex(iwip.eigenvalues(overrides)), hand, rtol=1e-6)
     np.testing.assert_allclose(np.sort_complex(iwip.check(overrides)["closed_loop_eigenvalues"]),
-                               _hand_closed_loop_eigenvalues(params, gains), rtol=1e-6)
+                               hand, rtol=1e-6)
 
 
 def test_closed_loop_eigenvalues_leave_out_the_disturbance():

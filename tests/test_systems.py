@@ -220,15 +220,21 @@ def test_the_minimal_example_of_docs_systems_md_designs():
 
 # -- bad descriptions ------------------------------------------------------------------------
 
+def _entry(data, key):
+    """``(table, name)`` of a dotted ``key`` ("model.M") in description data."""
+    *path, last = key.split(".")
+    table = data
+    for part in path:
+        table = table[part]
+    return table, last
+
+
 def _fj(**changes):
     """The flexible joint's data with ``changes`` ({"model.M": [...]}) applied."""
     data = copy.deepcopy(_data("flexible_joint"))
     for key, value in changes.items():
-        *path, last = key.split(".")
-        table = data
-        for part in path:
-            table = table[part]
-        table[last] = value
+        table, name = _entry(data, key)
+        table[name] = value
     return data
 
 
@@ -424,11 +430,8 @@ def test_numbers_in_a_description_keep_their_type_and_text_defaults():
 
 
 def _without(data, key):
-    *path, last = key.split(".")
-    table = data
-    for part in path:
-        table = table[part]
-    del table[last]
+    table, name = _entry(data, key)
+    del table[name]
     return data
 
 
