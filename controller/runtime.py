@@ -364,6 +364,7 @@ def controller_parts(d):
     if estimator:
         tables["ESTIMATOR"] = estimator
         tables["ESTIMATOR_CONDITIONS"] = tuple(_estimation(d).labels)
+        tables["PLACED_CONDITIONS"] = tuple(_estimation(d).placed_labels)
     return Parts(name, params, methods, f"{s.title or s.name}: IDA-PBC law (generated).",
                  origin(s), f"`{command(s)}`", tables, est_methods)
 
@@ -404,7 +405,9 @@ def _estimator_parts(d, Tinv, angles, rates):
     e = _estimation(d)
     q, v, ent = list(s.q), list(e.v), list(e.entries)
     law = [expand(x, s) for x in (e.u, e.Hd, e.yd)]
+    placed = [expand(e.placed_u, s)] + law[1:]
     conds = [expand(x, s) for x in e.conditions]
+    placed_conds = [expand(x, s) for x in e.placed_conditions]
     data = [sp.Symbol(name, real=True) for name in ESTIMATOR_DATA]
     Q = sp.Matrix([[data[0], data[1], data[2]], [data[1], data[3], data[4]],
                    [data[2], data[4], data[5]]])
@@ -427,6 +430,11 @@ def _estimator_parts(d, Tinv, angles, rates):
                        doc="(u, Hd, yd) of the certainty-equivalence law at the estimate"),
         codegen.method("ce_conditions", ent, conds,
                        doc="conditions of the certainty-equivalence design (> 0)"),
+        codegen.method("placed_law", [s.t] + q + v + ent, placed,
+                       doc="(u, Hd, yd) of the pole-placing law at the estimate: the "
+                           "certainty-equivalence law with the nominal loop's poles"),
+        codegen.method("placed_conditions", ent, placed_conds,
+                       doc="conditions of the pole-placing law (> 0)"),
         codegen.method("velocities_from_measured", angles + rates,
                        list(Tinv * sp.Matrix(angles)) + list(Tinv * sp.Matrix(rates)),
                        doc="(q..., qdot...) from the measured angles and rates"),
@@ -434,13 +442,14 @@ def _estimator_parts(d, Tinv, angles, rates):
                        doc="(Q..., Y...) after the regression of one step"),
         codegen.method("drem", [gain, h] + data + ent, update,
                        doc="the estimate after one DREM step (needs Q11 Q22 Q33 > 0)")]
-    exprs = law + conds + accumulate
+    exprs = law + placed + conds + placed_conds + accumulate
     values = parameter_values_of(d)
     nominal = [float(x.subs(values)) for x in (s.M[0, 0], s.M[0, 1], s.M[1, 1])]
     unit = _inertia_unit(s)
     rows = [("law", "integer", 0, None, "adaptive law: 0 the regressor law (theta_hat' = K Phi "
-             "yd, phi), 1 inertia-estimating (certainty equivalence over the estimated M, "
-             "DREM estimate projected onto its box; needs input_coordinates = 1)"),
+             "yd, phi); inertia-estimating (DREM estimate of M projected onto its box, needs "
+             "input_coordinates = 1): 1 the certainty-equivalence design at the estimate, 2 "
+             "the same with the nominal loop's poles placed at the estimate"),
             ("estimator_gain", "real", 1e12, "1/s", "DREM gain of the inertia estimate "
              "(law = 1): the normalised mixed regression converges at the rate gain * kappa^2, "
              "kappa = det Q / (Q11 Q22 Q33) in [0, 1]")]
@@ -499,6 +508,7 @@ def _c_common(parts):
                              "inertia-estimating law.", origin=parts.origin,
                              generator=parts.generator, prefix="est_"))
         lines.append(_c_strings("EST_CONDITION_LABELS", t["ESTIMATOR_CONDITIONS"]))
+        lines.append(_c_strings("EST_PLACED_CONDITION_LABELS", t["PLACED_CONDITIONS"]))
     return lines
 
 

@@ -594,6 +594,9 @@ class EstimationDesign:
     previous: tuple               # (q_prev..., v_prev..., u_prev) symbols
     phi: tuple                    # qdot - qdot_prev
     y: tuple                      # the step integral of -grad V + G u - R qdot (trapezoid)
+    placed_u: sp.Expr = None      # u + dk(Mhat) . (x - x*): the nominal loop's poles at Mhat
+    placed_conditions: list = field(default_factory=list)   # conditions, then det J / det J0
+    placed_labels: list = field(default_factory=list)
 
 
 def estimation_design(d):
@@ -637,6 +640,55 @@ def estimation_design(d):
     dq = sp.Matrix(s.q) - sp.Matrix(q_prev)
     y = h * s.G * u_prev - h / 2 * (grad + grad_prev) - s.R * dq
     phi = tuple(a - b for a, b in zip(v, v_prev))
+    placed_u, det_ratio = _pole_placement(s, u, Mhat, v)
     return EstimationDesign(Mhat=Mhat, entries=entries, v=v, u=u, Hd=Hd, yd=yd,
                             conditions=conds, labels=labels,
-                            previous=q_prev + v_prev + (u_prev,), phi=phi, y=tuple(y))
+                            previous=q_prev + v_prev + (u_prev,), phi=phi, y=tuple(y),
+                            placed_u=placed_u, placed_conditions=conds + [det_ratio],
+                            placed_labels=labels + [_PLACEMENT_LABEL])
+
+
+_PLACEMENT_LABEL = "pole placement defined (det J / det J at the nominal M)"
+
+
+def _pole_placement(s, u, Mhat, v):
+    """``(u_placed, det J / det J0)``: the certainty-equivalence law ``u(q, v; Mhat)`` with
+    a linear correction ``dk(Mhat) . (x - x*)``, ``x = (q, v)``, that gives its loop
+    linearised at ``(q*, 0)`` the characteristic polynomial of the nominal design's loop
+    (the same law at ``Mhat = M``), and the ratio of the placement's determinant to its
+    nominal value (> 0 where the placement is defined).
+
+    The plant linearised at the estimate is ``xdot = A x + B u``, ``A = [[0, I], [-Mhat^-1
+    H, -Mhat^-1 R]]``, ``B = [0; Mhat^-1 G]`` (``H`` the Hessian of ``V`` at ``q*``). With
+    one input the coefficients of ``det(sI - A - B k^T)`` are affine in ``k``, ``c = a + J
+    k``: ``k = J^-1 (c0 - a)`` (Cramer's rule, no pivoting), ``c0`` the coefficients of the
+    nominal loop. At ``Mhat = M``, ``dk = 0``."""
+    n = s.n
+    q, x = list(s.q), list(s.q) + list(v)
+    at = {**dict(zip(s.q, s.equilibrium)), **{w: 0 for w in v}}
+    k_ce = sp.Matrix([[sp.diff(u, w).subs(at) for w in x]])
+    hess = sp.hessian(s.V, q).subs(at)
+    lam = sp.Dummy("s")
+    k = sp.Matrix([sp.symbols(f"_k0:{2 * n}")])
+
+    def coefficients(M, gains):
+        Minv = M.inv()
+        A = sp.zeros(2 * n, 2 * n)
+        A[:n, n:] = sp.eye(n)
+        A[n:, :n], A[n:, n:] = -Minv * hess, -Minv * s.R
+        B = sp.zeros(2 * n, 1)
+        B[n:, 0] = Minv * s.G
+        char = (lam * sp.eye(2 * n) - A - B * gains).det(method="berkowitz")
+        return sp.Poly(sp.expand(char), lam).all_coeffs()[1:]
+
+    nominal = dict(zip((Mhat[0, 0], Mhat[0, 1], Mhat[1, 1]),
+                       (s.M[0, 0], s.M[0, 1], s.M[1, 1])))
+    target = coefficients(s.M, k_ce.subs(nominal, simultaneous=True))
+    J, rhs = sp.linear_eq_to_matrix([c - c0 for c, c0 in zip(coefficients(Mhat, k), target)],
+                                    list(k))
+    det = J.det(method="berkowitz")
+    gains = J.adjugate(method="berkowitz") * rhs / det
+    dk = [gains[i] - k_ce[i] for i in range(2 * n)]
+    offset = [w - at.get(w, 0) for w in x]
+    placed = u + sum(g * w for g, w in zip(dk, offset))
+    return placed, sp.cancel(det / det.subs(nominal, simultaneous=True))

@@ -126,8 +126,10 @@ class GeneratedAdaptive:
         return self.theta_hat
 
 
-#: The adaptive laws a controller with an inertia estimator offers (its parameter ``law``).
-REGRESSOR_LAW, INERTIA_LAW = 0, 1
+#: The adaptive laws a controller with an inertia estimator offers (its parameter ``law``):
+#: the regressor law, the certainty-equivalence law and the pole-placing law.
+REGRESSOR_LAW, INERTIA_LAW, PLACING_LAW = 0, 1, 2
+INERTIA_LAWS = (INERTIA_LAW, PLACING_LAW)
 
 
 class InertiaEstimatingLaw:
@@ -143,12 +145,16 @@ class InertiaEstimatingLaw:
     ``adj(Q) Y = det(Q) theta``, each entry a scalar regression), updated by the implicit
     step of the normalised gradient and projected onto the box ``[low, high]`` (clipped).
     The control is the certainty-equivalence IDA-PBC law at the estimate, with the momentum
-    rebuilt from the measured velocities, ``p_hat = M_hat qdot``. Inputs are the measured
-    angles and rates (``input_coordinates = 1``). Pure Python: this runs in generated
-    controller FMUs.
+    rebuilt from the measured velocities, ``p_hat = M_hat qdot`` (``ce_law``), or with
+    ``placed`` the same law with the nominal loop's poles placed at the estimate
+    (``placed_law``, ``law = 2``). Inputs are the measured angles and rates
+    (``input_coordinates = 1``). Pure Python: this runs in generated controller FMUs.
     """
 
-    def __init__(self, model, estimator, gain, initial, low, high, labels=(), names=()):
+    def __init__(self, model, estimator, gain, initial, low, high, labels=(), names=(),
+                 placed=False):
+        law, conditions = ((estimator.placed_law, estimator.placed_conditions) if placed
+                           else (estimator.ce_law, estimator.ce_conditions))
         values = [("estimator_gain", gain)] + [
             (f"{n}{suffix}", v) for suffix, vs in (("_hat_0", initial), ("_min", low),
                                                    ("_max", high)) for n, v in zip(names, vs)]
@@ -162,7 +168,7 @@ class InertiaEstimatingLaw:
                 raise ValueError(f"{n}_hat_0 = {x!r} must lie in [{n}_min, {n}_max] = "
                                  f"[{a!r}, {b!r}]")
         for corner in [tuple(initial)] + _corners(low, high):
-            for label, value in zip(labels, estimator.ce_conditions(*corner)):
+            for label, value in zip(labels, conditions(*corner)):
                 if not value > 0.0:
                     raise ValueError(
                         "the certainty-equivalence design fails at the estimate ("
@@ -171,6 +177,7 @@ class InertiaEstimatingLaw:
                         + ", ".join(f"{n}_min, {n}_max" for n in names) + " inside the "
                         "region where it holds)")
         self.model, self.estimator, self.gain = model, estimator, float(gain)
+        self._law = law
         self.low, self.high = tuple(map(float, low)), tuple(map(float, high))
         self.theta = tuple(map(float, initial))
         self.data = (0.0,) * 9
@@ -196,7 +203,7 @@ class InertiaEstimatingLaw:
         """``(u, u_ida, u_adapt, theta_hat, Hd, yd)``: the certainty-equivalence law, the
         nominal law at the same measurement and their difference."""
         x = self.estimator.velocities_from_measured(*measured)
-        u, Hd, yd = self.estimator.ce_law(t, *x, *self.theta)
+        u, Hd, yd = self._law(t, *x, *self.theta)
         u_ida = self.model.law(t, *self.model.from_measured(*measured))[U_IDA]
         return (u, u_ida, u - u_ida, self.theta[0], Hd, yd)
 
@@ -206,7 +213,7 @@ class InertiaEstimatingLaw:
         estimate of M11 (not finite: the update overflowed, nothing changed)."""
         est = self.estimator
         x = est.velocities_from_measured(*measured)
-        u = est.ce_law(t, *x, *self.theta)[0]
+        u = self._law(t, *x, *self.theta)[0]
         data, theta = self.data, self.theta
         if self.previous is not None:
             q_prev, h_prev = self.previous[:5], self.previous[5]

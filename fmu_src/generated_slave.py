@@ -15,7 +15,7 @@ import math
 
 from fmu_common import (AdaptiveLawState, guarded_initialization, guarded_outputs,
                         guarded_step, MAX_STATE)
-from adaptive_law import GeneratedAdaptive, INERTIA_LAW, InertiaEstimatingLaw
+from adaptive_law import GeneratedAdaptive, INERTIA_LAWS, PLACING_LAW, InertiaEstimatingLaw
 from adaptive_law import OUTPUTS as CONTROLLER_OUTPUTS
 from adaptive_law import outputs_in
 from adaptive_law import PARAMETERS as CONTROLLER_PARAMETERS
@@ -220,13 +220,13 @@ class GeneratedControllerLogic(AdaptiveLawState):
         self._estimating = False
         if self._estimator_rows:
             law = int(self.law)
-            if law not in (0, INERTIA_LAW):
-                raise ValueError(f"law = {law!r} must be 0 (the regressor law) or 1 (the "
-                                 "inertia-estimating law)")
-            if law == INERTIA_LAW and bool(self.adaptive):
+            if law not in (0,) + INERTIA_LAWS:
+                raise ValueError(f"law = {law!r} must be 0 (the regressor law), 1 or 2 (the "
+                                 "inertia-estimating laws)")
+            if law in INERTIA_LAWS and bool(self.adaptive):
                 if not self._measured:
-                    raise ValueError("law = 1 (the inertia-estimating law) needs the measured "
-                                     "rates: input_coordinates = 1, not "
+                    raise ValueError(f"law = {law} (the inertia-estimating law) needs the "
+                                     "measured rates: input_coordinates = 1, not "
                                      f"{self.input_coordinates!r}")
                 self._estimating = True
                 names = [row[0][:-len("_hat_0")] for row in self._estimator_rows
@@ -244,7 +244,9 @@ class GeneratedControllerLogic(AdaptiveLawState):
                     [float(getattr(self, n + "_hat_0")) for n in names],
                     [float(getattr(self, n + "_min")) for n in names],
                     [float(getattr(self, n + "_max")) for n in names],
-                    labels=gen.ESTIMATOR_CONDITIONS, names=names)
+                    labels=(gen.PLACED_CONDITIONS if law == PLACING_LAW
+                            else gen.ESTIMATOR_CONDITIONS),
+                    names=names, placed=law == PLACING_LAW)
         return GeneratedAdaptive(model, phi=int(self.phi), K=float(self.K),
                                  theta_hat_0=float(self.theta_hat_0),
                                  theta_min=float(self.theta_min),

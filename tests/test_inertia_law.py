@@ -79,10 +79,14 @@ def test_without_excitation_the_estimate_does_not_move():
 
 
 REFUSALS = [
-    ({"law": 2}, "AdaptiveIDAPBC: law = 2 must be 0 (the regressor law) or 1 (the "
-     "inertia-estimating law)"),
+    ({"law": 3}, "AdaptiveIDAPBC: law = 3 must be 0 (the regressor law), 1 or 2 (the "
+     "inertia-estimating laws)"),
     ({"law": 1}, "AdaptiveIDAPBC: law = 1 (the inertia-estimating law) needs the measured "
      "rates: input_coordinates = 1, not 0"),
+    ({"law": 2}, "AdaptiveIDAPBC: law = 2 (the inertia-estimating law) needs the measured "
+     "rates: input_coordinates = 1, not 0"),
+    ({"law": 2, "input_coordinates": 1, "M12_min": -1e-4},
+     "AdaptiveIDAPBC: the certainty-equivalence design fails at the estimate (M11 = "),
     ({"law": 1, "input_coordinates": 1, "estimator_gain": 0.0},
      "AdaptiveIDAPBC: estimator_gain = 0.0 must be > 0 (law = 1)"),
     ({"law": 1, "input_coordinates": 1, "M11_min": 0.05},
@@ -158,6 +162,67 @@ def test_state_rollback_reproduces_an_estimating_run(fmus, native_fmus, which):
         release(ctrl)
 
 
+def test_the_pole_placing_law_at_the_nominal_inertia_is_the_nominal_law():
+    """law = 2 at Mhat = M: its correction vanishes, the law is the standard one (1e-12)."""
+    est = C.ESTIMATOR_MODEL(**CV)
+    M = inertia.nominal_inertia(P)
+    rng = random.Random(11)
+    for _ in range(50):
+        x = (rng.uniform(-1, 1), rng.uniform(-50, 50), rng.uniform(-2, 2),
+             rng.uniform(-300, 300))
+        np.testing.assert_allclose(est.placed_law(0.0, *x, *M), est.ce_law(0.0, *x, *M),
+                                   rtol=1e-12, atol=1e-12)
+    # its conditions: the certainty-equivalence design's, then det J / det J0, 1 at M and
+    # for the IWIP (b g)^2 (M12 + M22)^2 / det(Mhat)^4 over its nominal value
+    assert C.PLACED_CONDITIONS[:-1] == C.ESTIMATOR_CONDITIONS
+    assert est.placed_conditions(*M)[:-1] == est.ce_conditions(*M)
+    assert abs(est.placed_conditions(*M)[-1] - 1.0) < 1e-12
+    M7 = M_SIM7
+    hand = ((M7[1] + M7[2]) ** 2 / (M7[0] * M7[2] - M7[1] ** 2) ** 4) / (
+        M[2] ** 2 / (M[0] * M[2]) ** 4)
+    assert abs(est.placed_conditions(*M7)[-1] / hand - 1) < 1e-9
+
+
+def _inertias():
+    """The plants of simulations 7-10 and 11 and random inertias of the sweep's range."""
+    M11, M12, M22 = inertia.nominal_inertia(P)
+    rng = random.Random(5)
+    out = [M_SIM7, (0.02637754394, -3.182413e-05, 4.175413e-04)]
+    out += [(M11 * rng.uniform(0.5, 2), rng.uniform(-1e-5, 1e-4), M22 * rng.uniform(0.5, 2))
+            for _ in range(6)]
+    return out
+
+
+@pytest.mark.parametrize("M", _inertias())
+def test_the_pole_placing_law_has_the_nominal_loops_poles(M):
+    """law = 2 frozen at the plant's inertia: the loop linearised by central differences
+    (cosim.studies.inertia, the generated code the FMUs run) has the eigenvalues of the
+    nominal design on the nominal plant (1e-5 relative; the certainty-equivalence law's are
+    elsewhere, -9.6e-4 1/s at the plant of simulations 7-10)."""
+    M0 = inertia.nominal_inertia(P)
+    nominal = np.sort_complex(inertia.eigenvalues(
+        np.array([[M0[0], M0[1]], [M0[1], M0[2]]])))
+    Mm = np.array([[M[0], M[1]], [M[1], M[2]]])
+    placed = np.sort_complex(inertia.eigenvalues(Mm, ("placed", M)))
+    np.testing.assert_allclose(placed, nominal, rtol=1e-5)
+
+
+def test_law_1_runs_alike_in_both_runtimes(fmus, native_fmus):
+    """The certainty-equivalence law (law = 1), which no scenario runs: simulation 7's plant
+    over 0.8 s (the estimate converges meanwhile), pythonfmu and native bit for bit."""
+    s = scenarios.load("sim7")
+    loop = s.loop
+    runs = {}
+    for name, pair in (("python", fmus), ("native", native_fmus)):
+        params = loop.parameters(s, "estimating", pair)
+        params["controller"]["law"] = 1
+        sim = CoSimulation(loop.component_fmus(pair), list(loop.connections), params)
+        runs[name] = sim.run(stop=0.8, step=1e-3).merged()
+    for key in ("q1", "q2", "u", "theta_hat"):
+        assert np.array_equal(runs["python"][key], runs["native"][key]), key
+    assert abs(runs["native"]["theta_hat"][-1] / M_SIM7[0] - 1) < 1e-5
+
+
 def test_stability_map_of_the_frozen_laws():
     """The frozen nominal law (true momentum) is stable for inertias 0.5x to 2x; fed the
     measured rates it is not at (2 I1, 0.5 I2); the certainty-equivalence law at the true
@@ -166,6 +231,7 @@ def test_stability_map_of_the_frozen_laws():
     rows = inertia.stability_map((0.5, 1.0, 2.0))
     for k1, k2, worst in rows:
         assert worst["nominal"] < -0.3 and worst["ce"] < -0.1, (k1, k2)
+        assert abs(worst["placed"] + 1.44939) < 1e-4, (k1, k2)     # the nominal slowest pole
         assert (worst["nominal-rates"] > 0) == ((k1, k2) == (2.0, 0.5)), (k1, k2)
     M = inertia.nominal_inertia(P)
     nominal = np.sort_complex(inertia.eigenvalues(np.array([[M[0], M[1]], [M[1], M[2]]])))

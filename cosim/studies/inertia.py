@@ -10,7 +10,8 @@ M_true^-1 - M^-1``) and a law frozen at one of:
 * ``"nominal-rates"``: the same law fed the measured angles and rates, the momentum rebuilt
   with the nominal inertia (``input_coordinates = 1``);
 * an estimate ``(M11, M12, M22)``: the certainty-equivalence law of the inertia-estimating
-  law (``law = 1``) with its estimate frozen there.
+  law (``law = 1``) with its estimate frozen there;
+* ``("placed", estimate)``: the pole-placing law (``law = 2``) frozen at an estimate.
 
 The largest real part of the eigenvalues says whether the frozen loop is exponentially
 stable; ``docs/design.md`` section 11 maps it over inertias scaled 0.5x to 2x and beyond.
@@ -60,6 +61,9 @@ def nominal_inertia(plant_module):
 def closed_loop(M_true, law="nominal", mods=None):
     """``f(x)``: the closed loop's ``xdot`` at the plant state ``x = (q, p)``, plant inertia
     ``M_true`` (a symmetric 2 x 2 array), the law frozen as the module docstring says."""
+    placed = isinstance(law, tuple) and law[0] == "placed"
+    if placed:
+        law = tuple(law[1])
     P, C = mods or modules()
     pv = {name: value for name, value, *_ in P.PARAMETERS}
     M0 = np.array(nominal_inertia(P))
@@ -81,7 +85,8 @@ def closed_loop(M_true, law="nominal", mods=None):
             return model.law(0.0, *x)[0]
         if law == "nominal-rates":
             return model.law(0.0, *model.from_measured(*measured(x)))[0]
-        return est.ce_law(0.0, *est.velocities_from_measured(*measured(x)), *law)[0]
+        frozen = est.placed_law if placed else est.ce_law
+        return frozen(0.0, *est.velocities_from_measured(*measured(x)), *law)[0]
 
     def f(x):
         return np.array(plant.rhs(0.0, *x, control(x)))
@@ -100,11 +105,11 @@ def eigenvalues(M_true, law="nominal", mods=None):
     return np.linalg.eigvals(J)
 
 
-def stability_map(scales=(0.5, 0.75, 1.0, 1.5, 2.0), laws=("nominal", "nominal-rates", "ce"),
-                  mods=None):
+def stability_map(scales=(0.5, 0.75, 1.0, 1.5, 2.0),
+                  laws=("nominal", "nominal-rates", "ce", "placed"), mods=None):
     """``[(k1, k2, {law: largest real part})]`` over the plant inertias ``diag(k1 M11, k2
-    M22)``; the law ``"ce"`` is the certainty-equivalence law at the true inertia (the
-    estimate converged)."""
+    M22)``; the laws ``"ce"`` and ``"placed"`` are the certainty-equivalence and the
+    pole-placing law at the true inertia (the estimate converged)."""
     mods = mods or modules()
     M11, M12, M22 = nominal_inertia(mods[0])
     rows = []
@@ -112,7 +117,8 @@ def stability_map(scales=(0.5, 0.75, 1.0, 1.5, 2.0), laws=("nominal", "nominal-r
         M = np.array([[k1 * M11, M12], [M12, k2 * M22]])
         out = {}
         for law in laws:
-            frozen = (M[0, 0], M[0, 1], M[1, 1]) if law == "ce" else law
+            true = (M[0, 0], M[0, 1], M[1, 1])
+            frozen = {"ce": true, "placed": ("placed", true)}.get(law, law)
             out[law] = float(np.max(eigenvalues(M, frozen, mods).real))
         rows.append((k1, k2, out))
     return rows

@@ -120,8 +120,8 @@ def _module(path):
 #: Components and runs of every generated loop (those of :func:`loop_for`).
 COMPONENTS = ("plant", "controller")
 RUNS = ("standard", "adaptive")
-#: The run of the inertia-estimating law (``law = 1``), offered by the loops whose controller
-#: has it; a scenario runs it only when its ``runs`` name it.
+#: The run of the inertia-estimating law (its pole-placing form, ``law = 2``), offered by the
+#: loops whose controller has it; a scenario runs it only when its ``runs`` name it.
 ESTIMATING = "estimating"
 
 
@@ -214,7 +214,7 @@ def loop_from_files(files, name, system, **overrides):
         stop_when=None,
         runs={**dict(zip(RUNS, ({"controller": {"adaptive": False}},
                                 {"controller": {"adaptive": True}}))),
-              **({ESTIMATING: {"controller": {"adaptive": True, "law": 1,
+              **({ESTIMATING: {"controller": {"adaptive": True, "law": 2,
                                               "input_coordinates": 1}}}
                  if getattr(C, "ESTIMATOR", None) else {})},
         unused={"standard": {"controller.K", "controller.theta_hat_0"}},

@@ -6,25 +6,40 @@
 #ifdef EST_MODEL_N_PARAMS
 static const char *const EST_ENTRIES[3] = {"M11", "M12", "M22"};
 
-/* The inertia-estimating law (law = 1; adaptive_law.InertiaEstimatingLaw's checks and
- * messages): 0 when law = 0 (the regressor law follows), -1 when it is built, 1 with the
- * reason in ``why``. Parameters by ESTIMATOR_VR: law, gain, then per entry hat_0, min, max. */
+#define N_EST_COND (sizeof EST_CONDITION_LABELS / sizeof EST_CONDITION_LABELS[0])
+#define N_PLACED_COND (sizeof EST_PLACED_CONDITION_LABELS / sizeof EST_PLACED_CONDITION_LABELS[0])
+
+/* (u, Hd, yd) of the inertia-estimating law built (law = 1 or 2) at ``e`` = (t, q, qdot,
+ * estimate). */
+static void est_law(const Data *law, const double *e, double *out)
+{
+    if (law->est_placed) est_model_placed_law(&law->est, e, out);
+    else est_model_ce_law(&law->est, e, out);
+}
+
+/* The inertia-estimating laws (law = 1 or 2; adaptive_law.InertiaEstimatingLaw's checks
+ * and messages): 0 when law = 0 (the regressor law follows), -1 when it is built, 1 with
+ * the reason in ``why``. Parameters by ESTIMATOR_VR: law, gain, then per entry hat_0, min,
+ * max. */
 static int build_estimator(Instance *c, Data *law, char *why)
 {
     Data *d = &c->d;
     char t[64], a[64], b[64];
     double lawv = d->rv[ESTIMATOR_VR[0]];
-    if (lawv != 0.0 && lawv != 1.0) {
-        snprintf(why, MSG, "law = %d must be 0 (the regressor law) or 1 (the "
-                 "inertia-estimating law)", (int)lawv);
+    if (lawv != 0.0 && lawv != 1.0 && lawv != 2.0) {
+        snprintf(why, MSG, "law = %d must be 0 (the regressor law), 1 or 2 (the "
+                 "inertia-estimating laws)", (int)lawv);
         return 1;
     }
     if (lawv == 0.0 || d->rv[VR_ADAPTIVE] == 0.0) return 0;
     if (!law->measured) {
-        snprintf(why, MSG, "law = 1 (the inertia-estimating law) needs the measured rates: "
-                 "input_coordinates = 1, not %d", (int)d->rv[VR_INPUT_COORDINATES]);
+        snprintf(why, MSG, "law = %d (the inertia-estimating law) needs the measured rates: "
+                 "input_coordinates = 1, not %d", (int)lawv, (int)d->rv[VR_INPUT_COORDINATES]);
         return 1;
     }
+    int placed = lawv == 2.0;
+    const char *const *labels = placed ? EST_PLACED_CONDITION_LABELS : EST_CONDITION_LABELS;
+    unsigned n_cond = placed ? N_PLACED_COND : N_EST_COND;
     double p[EST_MODEL_N_PARAMS > 0 ? EST_MODEL_N_PARAMS : 1];
     for (int i = 0; i < EST_MODEL_N_PARAMS; i++) p[i] = d->rv[PARAM_VR[i]];
     if (est_model_init(&law->est, p, 1e-3) != 0) {
@@ -71,7 +86,7 @@ static int build_estimator(Instance *c, Data *law, char *why)
     }
     /* the initial estimate, then the corners of the box (the first entry slowest) */
     for (int i = -1; i < 8; i++) {
-        double corner[3], cond[sizeof EST_CONDITION_LABELS / sizeof EST_CONDITION_LABELS[0]];
+        double corner[3], cond[N_PLACED_COND > N_EST_COND ? N_PLACED_COND : N_EST_COND];
         int skip = 0;
         for (int k = 0; k < 3; k++) {
             int bit = (i >> (2 - k)) & 1;
@@ -82,8 +97,9 @@ static int build_estimator(Instance *c, Data *law, char *why)
             }
         }
         if (skip) continue;
-        est_model_ce_conditions(&law->est, corner, cond);
-        for (unsigned j = 0; j < sizeof cond / sizeof cond[0]; j++) {
+        if (placed) est_model_placed_conditions(&law->est, corner, cond);
+        else est_model_ce_conditions(&law->est, corner, cond);
+        for (unsigned j = 0; j < n_cond; j++) {
             if (!(cond[j] > 0.0)) {
                 snprintf(why, MSG, "the certainty-equivalence design fails at the estimate (");
                 for (int k = 0; k < 3; k++) {
@@ -92,7 +108,7 @@ static int build_estimator(Instance *c, Data *law, char *why)
                     append_repr(why, corner[k]);
                 }
                 py_g(cond[j], 6, t, sizeof t);
-                append(why, "): "); append(why, EST_CONDITION_LABELS[j]);
+                append(why, "): "); append(why, labels[j]);
                 append(why, " = "); append(why, t);
                 append(why, " must be > 0 (choose the box M11_min, M11_max, M12_min, M12_max, "
                        "M22_min, M22_max inside the region where it holds)");
@@ -101,6 +117,7 @@ static int build_estimator(Instance *c, Data *law, char *why)
         }
     }
     law->estimating = 1;
+    law->est_placed = placed;
     law->est_gain = gain;
     law->est_has_prev = 0;
     for (int k = 0; k < 3; k++) {
@@ -234,7 +251,7 @@ static void law_outputs(Instance *c, const Model *model, const Data *law, double
         e[0] = c->d.time;
         est_velocities(c, law, e + 1);
         for (int k = 0; k < 3; k++) e[1 + N_X + k] = law->est_theta[k];
-        est_model_ce_law(&law->est, e, ce);
+        est_law(law, e, ce);
         model_law(model, in, l);
         out[0] = ce[0]; out[1] = l[0]; out[2] = ce[0] - l[0]; out[3] = law->est_theta[0];
         out[4] = ce[1]; out[5] = ce[2];
@@ -324,7 +341,7 @@ static int logic_do_step(Instance *c, double t, double h)
         e[0] = t;
         for (int i = 0; i < N_X; i++) e[1 + i] = x[i];
         for (int k = 0; k < 3; k++) { e[1 + N_X + k] = d->est_theta[k]; theta[k] = d->est_theta[k]; }
-        est_model_ce_law(&d->est, e, ce);
+        est_law(d, e, ce);
         for (int k = 0; k < 9; k++) data[k] = d->est_data[k];
         if (d->est_has_prev) {
             double a[1 + 9 + 5 + N_X], b[2 + 9 + 3];

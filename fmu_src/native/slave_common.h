@@ -36,7 +36,7 @@ typedef struct {
 #ifdef EST_MODEL_N_PARAMS
     /* the inertia-estimating law (controller_logic.h): its model and its state */
     est_Model est;
-    int estimating, est_has_prev;
+    int estimating, est_placed, est_has_prev;
     double est_gain, est_low[3], est_high[3];
     double est_theta[3], est_data[9], est_prev[6];
 #endif

@@ -263,51 +263,150 @@ class AdaptiveIDAPBCEstimatorModel:
         self.Kv = Kv
         self.K1 = K1
         # every parameter-only subexpression of the methods, computed once
-        _p0 = L*M + l*m
-        _p1 = gamma1**2/(_p0**2*g**2)
-        _p2 = gamma1/(_p0*g)
-        _p3 = 1 - _p2
-        _p4 = -I_2*gamma2/(I_A + L**2*M) - _p2
-        _p5 = _p3*_p4
-        _p6 = -_p1 + _p5
-        _p7 = I_2**2*Kp**2/(K1**2*_p6**2)
-        _c22 = -_p1*_p7 + _p5*_p7
-        _p9 = 1/_c22
-        _p10 = I_2*Kp/(K1*_p6)
-        _c11 = _p10*_p2
-        _c20 = _c11*_p9
-        _c12 = _p10*_p4
-        _p14 = _c12*_p9
-        _c17 = _p10*_p3
-        _p16 = _c17*_p9
-        _c9 = _p0*g
-        _p18 = 2*_c11
+        _p0 = gamma1**2
+        _p1 = g**2
+        _p2 = 1/_p1
+        _p3 = L*M + l*m
+        _p4 = _p3**2
+        _p5 = 1/_p4
+        _p6 = _p2*_p5
+        _p7 = _p0*_p6
+        _p8 = K1**(-2)
+        _p9 = I_2**2
+        _p10 = Kp**2
+        _p11 = 1/g
+        _p12 = 1/_p3
+        _p13 = _p11*_p12
+        _p14 = _p13*gamma1
+        _p15 = 1 - _p14
+        _p16 = I_A + L**2*M
+        _p17 = -I_2*gamma2/_p16 - _p14
+        _p18 = _p15*_p17
+        _p19 = _p18 - _p7
+        _p20 = _p19**(-2)
+        _p21 = _p10*_p20*_p9
+        _p22 = _p21*_p8
+        _p23 = _p22*_p7
+        _c22 = _p18*_p22 - _p23
+        _p25 = 1/_c22
+        _p26 = 1/K1
+        _p27 = Kp*_p26/_p19
+        _p28 = I_2*_p27
+        _c11 = _p14*_p28
+        _c20 = _c11*_p25
+        _c12 = _p17*_p28
+        _p32 = _c12*_p25
+        _c17 = _p15*_p28
+        _p34 = _c17*_p25
+        _c9 = _p3*g
+        _c3 = (1/2)*_c9
+        _p37 = 2*_c11
         _c16 = (1/4)*K1
         _c23 = K1*_c9
+        _c25 = _p1*_p4
+        _p41 = I_2**3
+        _p42 = _p16*_p41
+        _p43 = _p10*_p20*_p8
+        _p44 = _p43*_p7
+        _p45 = _p41*_p44
+        _p46 = Kv*_p16*_p9
+        _p47 = _p27*_p46
+        _p48 = 2*_p14
+        _p49 = _p15*_p27
+        _c28 = 2*r2
+        _p51 = I_2**5
+        _p52 = K1**(-3)
+        _p53 = Kp**3
+        _p54 = g**(-3)
+        _p55 = gamma1**3
+        _p56 = _p3**(-3)
+        _p57 = _p19**(-3)
+        _p58 = _p16*_p17
+        _p59 = _p51*_p58
+        _p60 = _p15**2
+        _p61 = _p53*_p57
+        _p62 = _p52*_p60*_p61
+        _p63 = _p52*_p61
+        _p64 = _p16*_p51
+        _p65 = I_2**4
+        _p66 = _p0*_p13
+        _p67 = Kv*_p43
+        _p68 = _p65*_p67
+        _p69 = Kp**4
+        _p70 = g**(-4)
+        _p71 = gamma1**4
+        _p72 = _p3**(-4)
+        _p73 = _p19**(-4)
+        _p74 = 2*_p15
+        _p75 = _p17**2
+        _p76 = 2*r1
+        _p77 = _p69*_p73
+        _p78 = _p18*_p7
+        _c34 = (-_c9*_p18*_p21*_p26 + _p0*_p10*_p11*_p12*_p20*_p26*_p9)/(-_p14*_p27*_p42 - _p42*_p49)
+        _c33 = 2*_c9
+        _p81 = _p70*_p71*_p72
+        _p82 = K1**(-4)
+        _p83 = I_2**6
+        _p84 = _p77*_p83
+        _p85 = _p16*_p82*_p84
+        _p86 = _p54*_p56
+        _p87 = _p55*_p86
+        _p88 = _p60*_p82
+        _p89 = _p84*_p88
+        _p90 = _p15**3
+        _p91 = _p82*_p90
+        _p92 = _p84*_p91
+        _p93 = _p81*_p82
+        _c39 = r1*r2
+        _p95 = _c39*_p51*_p77
+        _p96 = _p51*r1
+        _p97 = Kv*_p96
+        _p98 = _p63*_p97
+        _p99 = Kp**5
+        _p100 = _p19**(-5)
+        _p101 = _p100*_p99
+        _p102 = _p101*_p64
+        _p103 = _p102*_p82
+        _p104 = _p101*_p64*_p88
+        _c42 = _p16**4*_p9
         _c0 = -Kv
-        _c1 = _c20 + _p14
-        _c2 = -_c20 - _p16
-        _c3 = (1/2)*_c9
+        _c1 = _c20 + _p32
+        _c2 = -_c20 - _p34
         _c4 = -_c11 - _c12
         _c5 = _c11 + _c17
         _c6 = (1/2)*K1
-        _c7 = 2*_c17 + _p18
-        _c8 = -2*_c12 - _p18
+        _c7 = 2*_c17 + _p37
+        _c8 = -2*_c12 - _p37
         _c10 = -_c17
         _c13 = -_c11
         _c14 = -_c16
         _c15 = -_c12
         _c18 = -_c9
-        _c19 = -_p14
-        _c21 = -_p16
+        _c19 = -_p32
+        _c21 = -_p34
         _c24 = -_c23
-        _c25 = -r1 - r2
-        _c26 = -r2
-        if not all(map(math.isfinite, (_p0, _p1, _p2, _p3, _p4, _p5, _p6, _p7, _c22, _p9, _p10, _c11, _c20, _c12, _p14, _c17, _p16, _c9, _p18, _c16, _c23, _c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c10, _c13, _c14, _c15, _c18, _c19, _c21, _c24, _c25, _c26,))):
+        _c26 = -r1
+        _c27 = (_p10*_p15*_p16*_p17*_p20*_p8*_p9*r2 + _p10*_p15*_p17*_p20*_p41*_p8*r1 + _p10*_p15*_p17*_p20*_p41*_p8*r2 - _p16*_p23*r2 - _p17*_p47 - _p45*r1 - _p45*r2 - _p46*_p49 - _p47*_p48)/(_p18*_p42*_p43 - _p42*_p44)
+        _c29 = -_c25
+        _c30 = (-_c9*_p60*_p68 + _p15*_p17*_p52*_p53*_p57*_p65*gamma1*r2 - _p15*_p63*_p65*_p66*r2 + _p17*_p3*_p52*_p53*_p57*_p60*_p65*g*r2 + _p52*_p60*_p65*_p69*_p73*_p75*r1 + _p52*_p65*_p69*_p70*_p71*_p72*_p73*r1 - _p52*_p65*_p76*_p77*_p78 - _p55*_p6*_p63*_p65*r2 - _p65*_p67*_p74*gamma1 - _p66*_p68)/(_p0*_p15*_p16*_p2*_p5*_p51*_p52*_p53*_p57 - _p14*_p18*_p63*_p64 + _p16*_p51*_p52*_p53*_p54*_p55*_p56*_p57 - _p59*_p62)
+        _c31 = _c9*r2
+        _c32 = -_c34
+        _c35 = -_p76
+        _c36 = -_c3
+        _c37 = -_c9*r1
+        _c38 = (-_c28*_p15*_p55*_p77*_p82*_p86*_p96 - _c9*_p17*_p92 + 2*_p0*_p100*_p15*_p16*_p2*_p5*_p51*_p75*_p82*_p99 + 2*_p0*_p100*_p16*_p17*_p2*_p5*_p51*_p60*_p82*_p99 + _p0*_p11*_p12*_p60*_p69*_p73*_p82*_p83 + _p0*_p15*_p17*_p2*_p5*_p51*_p69*_p73*_p82*r1*r2 + 4*_p100*_p15*_p16*_p17*_p51*_p54*_p55*_p56*_p82*_p99 - _p101*_p59*_p93 - _p102*_p75*_p91 - _p103*_p15*_p81 - 2*_p103*gamma1**5/(_p3**5*g**5) - _p104*_p17**3 - _p104*_p48*_p75 + 2*_p11*_p12*_p17*_p51*_p60*_p69*_p73*_p82*gamma1*r1*r2 - 3*_p14*_p62*_p97 + _p15*_p2*_p5*_p55*_p69*_p73*_p82*_p83 - 3*_p15*_p7*_p98 + _p17*_p51*_p69*_p73*_p82*_p90*r1*r2 - _p17*_p89*gamma1 - _p7*_p88*_p95 - _p87*_p98 - _p90*_p98 - _p93*_p95)/(-_p16*_p7*_p89 + _p48*_p58*_p89 + _p58*_p92 - _p74*_p85*_p87 + _p78*_p85 - _p81*_p85)
+        _c40 = r1**2
+        _c41 = -_c33
+        _c43 = 2*_c42
+        _c44 = -r1 - r2
+        _c45 = -r2
+        if not all(map(math.isfinite, (_p0, _p1, _p2, _p3, _p4, _p5, _p6, _p7, _p8, _p9, _p10, _p11, _p12, _p13, _p14, _p15, _p16, _p17, _p18, _p19, _p20, _p21, _p22, _p23, _c22, _p25, _p26, _p27, _p28, _c11, _c20, _c12, _p32, _c17, _p34, _c9, _c3, _p37, _c16, _c23, _c25, _p41, _p42, _p43, _p44, _p45, _p46, _p47, _p48, _p49, _c28, _p51, _p52, _p53, _p54, _p55, _p56, _p57, _p58, _p59, _p60, _p61, _p62, _p63, _p64, _p65, _p66, _p67, _p68, _p69, _p70, _p71, _p72, _p73, _p74, _p75, _p76, _p77, _p78, _c34, _c33, _p81, _p82, _p83, _p84, _p85, _p86, _p87, _p88, _p89, _p90, _p91, _p92, _p93, _c39, _p95, _p96, _p97, _p98, _p99, _p100, _p101, _p102, _p103, _p104, _c42, _c0, _c1, _c2, _c4, _c5, _c6, _c7, _c8, _c10, _c13, _c14, _c15, _c18, _c19, _c21, _c24, _c26, _c27, _c29, _c30, _c31, _c32, _c35, _c36, _c37, _c38, _c40, _c41, _c43, _c44, _c45,))):
             raise OverflowError("a parameter-only subexpression is not finite")
         self._k_ce_law = (_c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, _c18, _c19, _c20, _c21,)
         self._k_ce_conditions = (Kv, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c22, _c23, _c24,)
-        self._k_accumulate = (r2, _c18, _c25, _c26,)
+        self._k_placed_law = (r1, r2, Kv, _c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, _c18, _c19, _c20, _c21, _c25, _c26, _c27, _c28, _c29, _c30, _c31, _c32, _c33, _c34, _c35, _c36, _c37, _c38, _c39, _c40, _c41,)
+        self._k_placed_conditions = (Kv, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c22, _c23, _c24, _c42, _c43,)
+        self._k_accumulate = (r2, _c18, _c44, _c45,)
 
     @classmethod
     def from_params(cls, params, **kwargs):
@@ -347,13 +446,80 @@ class AdaptiveIDAPBCEstimatorModel:
         _x3 = M12_hat*_c4 + M22_hat*_c5
         return (M11_hat, _x2, _c10, _c22, Kv, (_c6*(M11_hat*_c4 + M12_hat*_c5)*(M11_hat*_c8 + M12_hat*_c7) + _c9*_x2*_x3)/(_x3*_x3), (_c23*_x1 + _c24*_x0)/(M12_hat*_c11 + M12_hat*_c12 + M22_hat*_c10 + M22_hat*_c13))
 
+    def placed_law(self, t, q1, q2, dq1, dq2, M11_hat, M12_hat, M22_hat):
+        """(u, Hd, yd) of the pole-placing law at the estimate: the certainty-equivalence law with the nominal loop's poles"""
+        r1, r2, Kv, _c0, _c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c14, _c15, _c16, _c17, _c18, _c19, _c20, _c21, _c25, _c26, _c27, _c28, _c29, _c30, _c31, _c32, _c33, _c34, _c35, _c36, _c37, _c38, _c39, _c40, _c41, = self._k_placed_law
+        _cos = math.cos
+        _sin = math.sin
+        _x0 = _sin(q1)
+        _x1 = M11_hat*dq1 + M12_hat*dq2
+        _x2 = M12_hat*dq1 + M22_hat*dq2
+        _x3 = _c1*_x1 + _c2*_x2
+        _x4 = M12_hat*_c8 + M22_hat*_c7
+        _x5 = M11_hat*M22_hat
+        _x6 = (M12_hat*M12_hat)
+        _x7 = _x5 - _x6
+        _x8 = 1/_x7
+        _x9 = M11_hat*_x8
+        _x10 = M12_hat*_x8
+        _x11 = _c11*_x10
+        _x12 = _x4*(_c15*_x9 + _x11)
+        _x13 = M12_hat*_c4 + M22_hat*_c5
+        _x14 = _x13**(-2)
+        _x15 = M11_hat*_c4 + M12_hat*_c5
+        _x16 = _x13*q2 + _x15*q1
+        _x17 = _x14*_x16
+        _x18 = _x4*(_c13*_x9 + _c17*_x10)
+        _x19 = M22_hat*_x8
+        _x20 = _c10*_x19 + _x11
+        _x21 = _x13*_x7
+        _x22 = _c9*_x21
+        _x23 = M11_hat*_c8 + M12_hat*_c7
+        _x24 = _c6*_x23
+        _x25 = (1/2)*_x14
+        _x26 = _x25*(_x0*_x22 + _x16*_x24)
+        _x27 = _c12*_x10 + _c13*_x19
+        _x28 = M12_hat*M22_hat
+        _x29 = (M22_hat*M22_hat)
+        _x30 = 1/(M11_hat**3*M22_hat**3 - 3*(M11_hat*M11_hat)*_x29*_x6 - M12_hat**6 + 3*M12_hat**4*_x5)
+        _x31 = _c34*_x30
+        _x32 = _c9*_x6
+        _x33 = _x30*(_c30 + _c31*_x8)
+        _x34 = M12_hat + M22_hat
+        _x35 = -M11_hat - M12_hat
+        _x36 = _x7**(-3)
+        _x37 = _x34*_x36
+        _x38 = _x35*_x37
+        _x39 = 1/(_c18*_x34*(_x35*_x35)/_x7**4 - _x34*_x8*(_c25*_x37 + _c26*_x38) - _x35*_x8*(_c18*_x38 + (_x34*_x34)*_x36*r1))
+        _x40 = M11_hat*M12_hat
+        _x41 = M22_hat*r1
+        _x42 = _c32*_x30
+        _x43 = M22_hat*_c18
+        _x44 = _c18*_x6
+        _x45 = 1/_x13
+        _x46 = _c14*_x45
+        _x47 = _c16*_x45
+        _x48 = _x14*_x15
+        _x49 = _x25*(_x15*_x24 + _x22)
+        return (_c0*_x3 + _c14*_x12*_x17 + _c16*_x17*_x18 + _c3*_x0 + _x20*_x26 - _x26*_x27 + dq1*(Kv*(M11_hat*_c1 + M12_hat*_c2) + _x39*(_x30*(_c27 - _x8*(M11_hat*r2 + M12_hat*_c28 + M22_hat*r2 + _x41))*(M12_hat*_c29 + M22_hat*_c29) + _x33*(M12_hat*_x43 + _c18*_x40 + _c18*_x5 + _x44) + _x42*(M12_hat*_x41 + _x40*r1 + _x5*r1 + _x6*r1))) + dq2*(Kv*(M12_hat*_c1 + M22_hat*_c2) + _x39*(_x31*(_c26*_x29 + _c26*_x6 + _c35*_x28) - _x33*(_c33*_x28 + _c9*_x29 + _x32))) + q1*(_c14*_x18*_x48 + _c16*_x12*_x48 + _c36 - _x20*_x49 + _x27*_x49 + _x39*(-_x30*(_c38 - _x8*(_c39 + _x43))*(M12_hat*_c25 + M22_hat*_c25) + _x33*(M12_hat*_c37 + M22_hat*_c37) + _x42*(M12_hat*_c40 + M22_hat*_c40 + _c9*_x28 + _c9*_x40 + _c9*_x5 + _x32))) + q2*(_x12*_x47 + _x18*_x46 + _x20*_x23*_x46 + _x23*_x27*_x47 + _x31*_x39*(_c18*_x29 + _c41*_x28 + _x44)), (1/2)*_x1*(_c19*_x1 + _c20*_x2) + _x14*(_c18*_x21*_cos(q1) + _c6*(_x16*_x16)) + (1/2)*_x2*(_c20*_x1 + _c21*_x2), _x3)
+
+    def placed_conditions(self, M11_hat, M12_hat, M22_hat):
+        """conditions of the pole-placing law (> 0)"""
+        Kv, _c4, _c5, _c6, _c7, _c8, _c9, _c10, _c11, _c12, _c13, _c22, _c23, _c24, _c42, _c43, = self._k_placed_conditions
+        _x0 = M11_hat*M22_hat
+        _x1 = (M12_hat*M12_hat)
+        _x2 = _x0 - _x1
+        _x3 = M12_hat*_c4 + M22_hat*_c5
+        _x4 = (M22_hat*M22_hat)
+        return (M11_hat, _x2, _c10, _c22, Kv, (_c6*(M11_hat*_c4 + M12_hat*_c5)*(M11_hat*_c8 + M12_hat*_c7) + _c9*_x2*_x3)/(_x3*_x3), (_c23*_x1 + _c24*_x0)/(M12_hat*_c11 + M12_hat*_c12 + M22_hat*_c10 + M22_hat*_c13), (M12_hat*M22_hat*_c43 + _c42*_x1 + _c42*_x4)/(M11_hat**4*M22_hat**4 - 4*M11_hat**3*M22_hat**3*_x1 + 6*(M11_hat*M11_hat)*M12_hat**4*_x4 + M12_hat**8 - 4*M12_hat**6*_x0))
+
     def velocities_from_measured(self, theta1, theta2, dtheta1, dtheta2):
         """(q..., qdot...) from the measured angles and rates"""
         return (theta1, theta1 + theta2, dtheta1, dtheta1 + dtheta2)
 
     def accumulate(self, step_size, est_Q11, est_Q12, est_Q13, est_Q22, est_Q23, est_Q33, est_Y1, est_Y2, est_Y3, q1_prev, q2_prev, dq1_prev, dq2_prev, u_prev, q1, q2, dq1, dq2):
         """(Q..., Y...) after the regression of one step"""
-        r2, _c18, _c25, _c26, = self._k_accumulate
+        r2, _c18, _c44, _c45, = self._k_accumulate
         _sin = math.sin
         _x0 = dq1 - dq1_prev
         _x1 = (_x0*_x0)
@@ -363,8 +529,8 @@ class AdaptiveIDAPBCEstimatorModel:
         _x5 = step_size*u_prev
         _x6 = q1 - q1_prev
         _x7 = q2 - q2_prev
-        _x8 = _c25*_x6 - _x5 + _x7*r2 - 1/2*step_size*(_c18*_sin(q1) + _c18*_sin(q1_prev))
-        _x9 = _c26*_x7 + _x5 + _x6*r2
+        _x8 = _c44*_x6 - _x5 + _x7*r2 - 1/2*step_size*(_c18*_sin(q1) + _c18*_sin(q1_prev))
+        _x9 = _c45*_x7 + _x5 + _x6*r2
         return (_x1 + est_Q11, _x3 + est_Q12, est_Q13, _x1 + _x4 + est_Q22, _x3 + est_Q23, _x4 + est_Q33, _x0*_x8 + est_Y1, _x0*_x9 + _x2*_x8 + est_Y2, _x2*_x9 + est_Y3)
 
     def drem(self, est_gain, step_size, est_Q11, est_Q12, est_Q13, est_Q22, est_Q23, est_Q33, est_Y1, est_Y2, est_Y3, M11_hat, M12_hat, M22_hat):
@@ -420,7 +586,7 @@ MEASURED = 2   # measured coordinates (input_coordinates = 1)
 RULES = (('m', '> 0'), ('M', '> 0'), ('l', '>= 0'), ('L', '>= 0'), ('I_A', '> 0'), ('I_2', '> 0'), ('g', '> 0'), ('r1', '>= 0'), ('r2', '>= 0'))
 CONDITIONS = ('Md > 0 (leading minor 1)', 'Md > 0 (leading minor 2)', 'Kv > 0 (leading minor 1)', 'argmin Vd = q* (Hessian leading minor 1)', 'argmin Vd = q* (Hessian leading minor 2)')   # > 0
 ESTIMATOR = (
-    ('law', 'integer', 0, None, "adaptive law: 0 the regressor law (theta_hat' = K Phi yd, phi), 1 inertia-estimating (certainty equivalence over the estimated M, DREM estimate projected onto its box; needs input_coordinates = 1)"),
+    ('law', 'integer', 0, None, "adaptive law: 0 the regressor law (theta_hat' = K Phi yd, phi); inertia-estimating (DREM estimate of M projected onto its box, needs input_coordinates = 1): 1 the certainty-equivalence design at the estimate, 2 the same with the nominal loop's poles placed at the estimate"),
     ('estimator_gain', 'real', 1000000000000.0, '1/s', 'DREM gain of the inertia estimate (law = 1): the normalised mixed regression converges at the rate gain * kappa^2, kappa = det Q / (Q11 Q22 Q33) in [0, 1]'),
     ('M11_hat_0', 'real', 0.04364044816, 'kg.m2', 'initial estimate of M11 (law = 1)'),
     ('M11_min', 'real', 0.02182022408, 'kg.m2', 'lower bound of the estimate of M11'),
@@ -433,3 +599,4 @@ ESTIMATOR = (
     ('M22_max', 'real', 0.0008352, 'kg.m2', 'upper bound of the estimate of M22'),
 )
 ESTIMATOR_CONDITIONS = ('Mhat > 0 (leading minor 1)', 'Mhat > 0 (leading minor 2)', 'Md > 0 (leading minor 1)', 'Md > 0 (leading minor 2)', 'Kv > 0', 'argmin Vd_hat = q* (Hessian leading minor 1)', 'argmin Vd_hat = q* (Hessian leading minor 2)')
+PLACED_CONDITIONS = ('Mhat > 0 (leading minor 1)', 'Mhat > 0 (leading minor 2)', 'Md > 0 (leading minor 1)', 'Md > 0 (leading minor 2)', 'Kv > 0', 'argmin Vd_hat = q* (Hessian leading minor 1)', 'argmin Vd_hat = q* (Hessian leading minor 2)', 'pole placement defined (det J / det J at the nominal M)')
