@@ -112,12 +112,45 @@ def c_loop(plant, controller):
     print("c-loop", first.status, again.status, failed.status, first.steps, "steps")
 
 
+def estimating(plant, controller):
+    """The native pair's inertia-estimating laws in the C step loop: simulation 7's run
+    ``estimating`` (law = 2) until the estimate has converged, the same with law = 1, and a
+    box the controller refuses."""
+    import copy
+
+    from cosim import scenarios
+    from cosim.core.master import CoSimulation, MasterError
+    from cosim.systems.iwip import LOOP
+
+    fmus = {"IWIPPlant": plant, "AdaptiveIDAPBC": controller}
+    params = LOOP.parameters(scenarios.load("sim7"), "estimating", fmus)
+    out = []
+    for law in (2, 1):
+        p = copy.deepcopy(params)
+        p["controller"]["law"] = law
+        sim = CoSimulation({"plant": plant, "controller": controller}, list(LOOP.connections),
+                           p, step_loop="c")
+        result = sim.run(stop=0.6, step=1e-3)
+        out.append(f"{result.status} {result.merged()['theta_hat'][-1]:.6f}")
+    bad = copy.deepcopy(params)
+    bad["controller"]["M12_min"] = -1e-4
+    try:
+        CoSimulation({"plant": plant, "controller": controller}, list(LOOP.connections), bad,
+                     step_loop="c").run(stop=0.01, step=1e-3)
+        out.append("accepted")
+    except MasterError:
+        out.append("refused")
+    print("estimating", ", ".join(out))
+
+
 if __name__ == "__main__":
     kind, paths = sys.argv[1], sys.argv[2:]
     if kind == "master":
         master(*paths)
     elif kind == "c-loop":
         c_loop(*paths)
+    elif kind == "estimating":
+        estimating(*paths)
     else:
         for path in paths:
             {"dlopen": dlopen_host, "simulate": simulate}[kind](path)
