@@ -365,6 +365,10 @@ def controller_parts(d):
         tables["ESTIMATOR"] = estimator
         tables["ESTIMATOR_CONDITIONS"] = tuple(_estimation(d).labels)
         tables["PLACED_CONDITIONS"] = tuple(_estimation(d).placed_labels)
+        unit = _inertia_unit(s)
+        tables["ESTIMATE_OUTPUTS"] = tuple(
+            (f"{n}_hat", unit, f"estimate of {n} (law = 1, 2; {n}_hat_0 otherwise)")
+            for n in INERTIA_NAMES)
     return Parts(name, params, methods, f"{s.title or s.name}: IDA-PBC law (generated).",
                  origin(s), f"`{command(s)}`", tables, est_methods)
 

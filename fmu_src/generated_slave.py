@@ -177,7 +177,10 @@ class GeneratedControllerLogic(AdaptiveLawState):
                 "inertia)", kind="integer")
         self.time, self._law = 0.0, None
         self.real_inputs(gen.INPUTS)
-        self.real_outputs(outputs_in(getattr(gen, "INPUT_UNIT", "N.m")))
+        self._estimate_outputs = getattr(gen, "ESTIMATE_OUTPUTS", ())
+        self._zeros = (0.0,) * (len(CONTROLLER_OUTPUTS) + len(self._estimate_outputs))
+        self.real_outputs(outputs_in(getattr(gen, "INPUT_UNIT", "N.m"))
+                          + tuple(self._estimate_outputs))
         self.apply_start_values()
 
     _measured = False
@@ -261,17 +264,20 @@ class GeneratedControllerLogic(AdaptiveLawState):
             law = self._law
             if law is None:
                 if self.error is not None:
-                    return (0.0,) * len(CONTROLLER_OUTPUTS)
+                    return self._zeros
                 try:
                     law = self._build()
                 except (ValueError, ZeroDivisionError):
-                    return (0.0,) * len(CONTROLLER_OUTPUTS)
-            out = (law.outputs(self.time, *self.inputs[self._n:]) if self._estimating
-                   else law.outputs(self.time, *self._state()))
+                    return self._zeros
+            if self._estimating:
+                out = law.outputs(self.time, *self.inputs[self._n:]) + law.theta
+            else:
+                out = law.outputs(self.time, *self._state()) + tuple(
+                    float(getattr(self, name + "_0")) for name, *_ in self._estimate_outputs)
             if not math.isfinite(sum(out)):
                 self.log_error(f"{self.modelName}: outputs not finite for inputs "
                                f"{self._used()}; u = 0 until the inputs are finite again")
-                out = (0.0,) * len(CONTROLLER_OUTPUTS)
+                out = self._zeros
             self._out = out
         return out
 

@@ -21,7 +21,8 @@ PLANT_INTERFACE = {
 }
 CONTROLLER_INTERFACE = {
     "input": ["q1", "q2", "p1", "p2", "theta1", "theta2", "dtheta1", "dtheta2"],
-    "output": ["u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd"],
+    "output": ["u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd",
+               "M11_hat", "M12_hat", "M22_hat"],        # the inertia-estimating laws' estimate
     "parameter": ["m", "M", "l", "L", "I_A", "I_2", "g", "gamma1", "gamma2", "Kp", "Kv", "K1",
                   "adaptive", "phi", "K", "theta_hat_0", "w", "input_coordinates",
                   "theta_min", "theta_max",   # the bounds of the projection

@@ -223,6 +223,38 @@ def test_law_1_runs_alike_in_both_runtimes(fmus, native_fmus):
     assert abs(runs["native"]["theta_hat"][-1] / M_SIM7[0] - 1) < 1e-5
 
 
+@pytest.mark.parametrize("law", [0, 2])
+def test_the_estimate_is_an_output_in_both_runtimes(fmus, native_fmus, law):
+    """M11_hat, M12_hat, M22_hat: with law = 2 the estimate (simulation 7's plant, 0.6 s:
+    the true inertia to 1e-5), with law = 0 their start values; both runtimes alike."""
+    s = scenarios.load("sim7")
+    loop = s.loop
+    outputs = ("M11_hat", "M12_hat", "M22_hat")
+    seen = {}
+    for which, pair in (("python", fmus), ("native", native_fmus)):
+        params = loop.parameters(s, "estimating", pair)
+        params["controller"]["law"] = law
+        plant, pv = open_fmu(pair["IWIPPlant"], "p", params["plant"])
+        ctrl, cv = open_fmu(pair["AdaptiveIDAPBC"], "c", params["controller"])
+        meas = ("theta1", "theta2", "dtheta1", "dtheta2")
+        try:
+            for i in range(600):
+                ctrl.setReal([cv[n] for n in meas], plant.getReal([pv[n] for n in meas]))
+                plant.setReal([pv["u"]], ctrl.getReal([cv["u"]]))
+                plant.doStep(i * 1e-3, 1e-3)
+                ctrl.doStep(i * 1e-3, 1e-3)
+            seen[which] = tuple(ctrl.getReal([cv[n] for n in outputs + ("theta_hat",)]))
+        finally:
+            release(plant)
+            release(ctrl)
+    assert seen["python"] == seen["native"]
+    if law == 2:
+        np.testing.assert_allclose(seen["native"][:3], M_SIM7, rtol=1e-5)
+        assert seen["native"][3] == seen["native"][0]
+    else:
+        assert seen["native"][:3] == tuple(ROWS[n + "_0"] for n in outputs)
+
+
 def test_stability_map_of_the_frozen_laws():
     """The frozen nominal law (true momentum) is stable for inertias 0.5x to 2x; fed the
     measured rates it is not at (2 I1, 0.5 I2); the certainty-equivalence law at the true

@@ -58,7 +58,8 @@ def _roles(md, module):
     params = [row[0] for row in module.PARAMETERS]
     inputs = [row[0] for row in module.INPUTS]
     plant = hasattr(module, "STATE") and hasattr(module, "OUTPUTS")
-    outputs = [row[0] for row in (module.OUTPUTS if plant else CONTROLLER_OUTPUTS)]
+    outputs = [row[0] for row in (module.OUTPUTS if plant else CONTROLLER_OUTPUTS
+                                  + tuple(getattr(module, "ESTIMATE_OUTPUTS", ())))]
     state = [row[0] + "_0" for row in module.STATE] if plant else []
     special = {row[0] for row in CONTROLLER_PARAMETERS} | {INPUT_COORDINATES}
     estimator = [row[0] for row in getattr(module, "ESTIMATOR", ())]

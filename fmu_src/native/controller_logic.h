@@ -239,7 +239,8 @@ static void used_inputs(Instance *c, int measured, char *buf)
     append(buf, "]");
 }
 
-/* (u, u_ida, u_adapt, theta_hat, Hd, yd) of the law at ``time`` and the inputs. */
+/* (u, u_ida, u_adapt, theta_hat, Hd, yd) of the law at ``time`` and the inputs (the
+ * estimate's outputs follow in logic_outputs). */
 static void law_outputs(Instance *c, const Model *model, const Data *law, double *out)
 {
     double in[1 + N_X + 1], r[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
@@ -288,6 +289,11 @@ static int logic_outputs(Instance *c, double *out)
         law = &settings;
     }
     law_outputs(c, model, law, out);
+#ifdef EST_MODEL_N_PARAMS
+    /* the estimate of (M11, M12, M22), its start values unless law = 1 or 2 runs */
+    for (int k = 0; k < 3 && 6 + k < N_OUTPUTS; k++)
+        out[6 + k] = law->estimating ? law->est_theta[k] : d->rv[ESTIMATOR_VR[2 + 3 * k]];
+#endif
     double sum = 0.0;
     for (int i = 0; i < N_OUTPUTS; i++) sum += out[i];
     if (!isfinite(sum)) {

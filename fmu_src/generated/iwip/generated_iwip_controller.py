@@ -600,3 +600,4 @@ ESTIMATOR = (
 )
 ESTIMATOR_CONDITIONS = ('Mhat > 0 (leading minor 1)', 'Mhat > 0 (leading minor 2)', 'Md > 0 (leading minor 1)', 'Md > 0 (leading minor 2)', 'Kv > 0', 'argmin Vd_hat = q* (Hessian leading minor 1)', 'argmin Vd_hat = q* (Hessian leading minor 2)')
 PLACED_CONDITIONS = ('Mhat > 0 (leading minor 1)', 'Mhat > 0 (leading minor 2)', 'Md > 0 (leading minor 1)', 'Md > 0 (leading minor 2)', 'Kv > 0', 'argmin Vd_hat = q* (Hessian leading minor 1)', 'argmin Vd_hat = q* (Hessian leading minor 2)', 'pole placement defined (det J / det J at the nominal M)')
+ESTIMATE_OUTPUTS = (('M11_hat', 'kg.m2', 'estimate of M11 (law = 1, 2; M11_hat_0 otherwise)'), ('M12_hat', 'kg.m2', 'estimate of M12 (law = 1, 2; M12_hat_0 otherwise)'), ('M22_hat', 'kg.m2', 'estimate of M22 (law = 1, 2; M22_hat_0 otherwise)'))
