@@ -250,6 +250,7 @@ def _three_dof():
                   "coordinates.q": ["q1", "q2", "q3"], "coordinates.p": ["p1", "p2", "p3"],
                   "coordinates.equilibrium": [math.pi, math.pi, math.pi]})
     del data["coordinates"]["q1"], data["coordinates"]["q2"]
+    data.pop("measured", None)           # the two encoders of the flexible joint's rig
     return data
 
 

@@ -138,7 +138,27 @@ def shape(name_or_path):
     cases = data.get("uncertainty", [])
     names = tuple(c.get("theta") for c in cases if isinstance(c, dict)
                   and c.get("kind") == "inertia")
-    return Shape(COMPONENTS, RUNS, names)
+    return Shape(COMPONENTS, RUNS + ((ESTIMATING,) if _offers_estimating(data) else ()),
+                 names)
+
+
+def _offers_estimating(data):
+    """True when a description's loop offers the run ``estimating``, read from the file as
+    the generator decides it (``controller.runtime``): measured coordinates, two of them,
+    one input, and ``M``, ``G`` and ``Md`` that name no coordinate (the constant design)."""
+    import re
+
+    coords = data.get("coordinates", {}).get("q", [])
+    model, design = data.get("model", {}), data.get("design", {})
+    inputs = model.get("inputs", [])
+    matrices = [model.get("M", []), model.get("G", []), design.get("Md", [])]
+    if not (data.get("measured") and isinstance(coords, list) and len(coords) == 2
+            and isinstance(inputs, list) and len(inputs) == 1
+            and all(isinstance(m, list) for m in matrices)):
+        return False
+    words = {w for m in matrices for row in m if isinstance(row, list) for entry in row
+             for w in re.findall(r"[A-Za-z_][A-Za-z_0-9]*", str(entry))}
+    return not words & set(map(str, coords))
 
 
 def loop_for(name_or_path):
