@@ -579,7 +579,8 @@ INERTIA_ENTRIES = ("M11", "M12", "M22")
 class EstimationDesign:
     """The certainty-equivalence design over an estimated inertia ``Mhat`` (constant M,
     n = 2, one input): the description's ``Md``, ``Phi(z)`` and ``Kv`` kept, the matching
-    PDE solved again with ``lambda_hat = (G_perp Md Mhat^-1)^T``, the momentum rebuilt from
+    PDE solved again with ``lambda_hat = (G_perp Md Mhat^-1)^T`` (``Vd_hat`` shifted by a
+    linear function so that it stays stationary at ``q*``), the momentum rebuilt from
     the measured velocities, ``p_hat = Mhat qdot``, and the plant's regression over one
     communication step ``Mhat (qdot - qdot_prev) = y`` (the estimator's data)."""
 
@@ -617,11 +618,12 @@ def estimation_design(d):
     extra = {e.name: Quantity(e.name, e, float(nominal[i, j]), "kg.m2")
              for e, (i, j) in zip(entries, ((0, 0), (0, 1), (1, 1)))}
     ce = design(replace(s, M=Mhat, parameters={**s.parameters, **extra}, uncertainty=()))
+    u_ida, Hd_ce = _stationary_at_equilibrium(s, ce, Mhat)
     v = tuple(sp.Symbol(f"d{q.name}", real=True) for q in s.q)
     p_hat = Mhat * sp.Matrix(v)
     at_p = dict(zip(s.p, p_hat))
-    u = ce.u_ida[0].subs(at_p, simultaneous=True)
-    Hd = ce.Hd.subs(at_p, simultaneous=True)
+    u = u_ida.subs(at_p, simultaneous=True)
+    Hd = Hd_ce.subs(at_p, simultaneous=True)
     yd = ce.yd[0].subs(at_p, simultaneous=True)
     eq = dict(zip(s.q, s.equilibrium))
     hess = sp.hessian(ce.Vd, s.q).subs(eq)
@@ -649,6 +651,29 @@ def estimation_design(d):
 
 
 _PLACEMENT_LABEL = "pole placement defined (det J / det J at the nominal M)"
+
+
+def _stationary_at_equilibrium(s, ce, Mhat):
+    """``(u_ida, Hd)`` of the design ``ce`` at ``Mhat`` with ``Vd_hat`` made stationary at
+    ``q*`` for every estimate: ``Vd_hat - g^T (q - q*)``, ``g = grad Vd_hat(q*)``.
+
+    The description's ``Phi`` may place the minimum at ``q*`` through the nominal design (a
+    linear term in ``z`` with the nominal ``lambda``); at another estimate ``g != 0`` and
+    ``q*`` would not be an equilibrium. Since ``G_perp grad V(q*) = 0``, the matching gives
+    ``lambda_hat . g = 0``, so the linear function ``g^T q`` solves the homogeneous equation
+    and the shifted ``Vd_hat`` still matches; its Hessian is unchanged. At ``Mhat = M``,
+    ``g = 0``."""
+    star = [sp.nsimplify(x, [sp.pi]) for x in s.equilibrium]      # exact: pi, not 3.14159...
+    eq = dict(zip(s.q, star))
+    g = sp.Matrix([sp.simplify(sp.diff(ce.Vd, x).subs(eq)) for x in s.q])
+    if g.is_zero_matrix:
+        return ce.u_ida[0], ce.Hd
+    if not _is_zero(sp.simplify((ce.lam.T * g)[0])):
+        raise DesignFailure(f"{s.path}: lambda_hat . grad Vd_hat(q*) is not 0: q* is not an "
+                            "equilibrium the input can hold, the estimating laws do not apply")
+    shift = (g.T * (sp.Matrix(s.q) - sp.Matrix(star)))[0]
+    u_ida = ce.u_ida[0] + ((s.G.T * s.G).inv() * s.G.T * s.Md * ce.Minv * g)[0]
+    return u_ida, ce.Hd - shift
 
 
 def _pole_placement(s, u, Mhat, v):

@@ -3,8 +3,7 @@ wheel pendulum and the flexible joint, the other constant-M descriptions with [m
 Its certainty-equivalence law at the nominal inertia is the standard law; the DREM estimate
 reaches the plant's inertia of each scenario (reaction_wheel_inertia, flexible_joint_inertia)
 inside its box; the box check decides these descriptions' conditions; the flexible joint's
-certainty-equivalence design off the nominal inertia moves its equilibrium (what its
-scenario measures); and a short FMU run is the same bit for bit in both runtimes, FMI 2.0
+design off the nominal inertia keeps its equilibrium; and a short FMU run is the same bit for bit in both runtimes, FMI 2.0
 and 3.0."""
 import itertools
 import math
@@ -150,26 +149,23 @@ def test_the_flexible_joints_box_check_and_where_it_refuses():
         _law(C, {**c, "M22_max": 2.31e-3})
 
 
-def test_off_the_nominal_inertia_the_flexible_joints_design_moves_its_equilibrium():
+def test_off_the_nominal_inertia_the_flexible_joints_design_keeps_its_equilibrium():
     """The flexible joint's Phi places Vd's stationary point at q* = (pi, pi) with the
-    nominal lambda; the certainty-equivalence design keeps Phi, so at the true inertia of
-    its scenario (M11 = 1.5 J_l) u(q*, 0) is 1.915 N.m, not 0 (law = 1 and law = 2), and the
-    loop under law = 1 comes to rest at q - q* = (0.6466, 0.5579) rad. The conditions the FMU checks (the
-    Hessian of Vd_hat) hold there. The reaction wheel's Vd_hat keeps q* = 0 at any
-    estimate."""
+    nominal lambda (a linear term in z); the design at another estimate subtracts
+    grad Vd_hat(q*)^T (q - q*), so at the true inertia of its scenario (M11 = 1.5 J_l)
+    u(q*, 0) is 0 for law = 1 and law = 2 (without the shift it would be 1.915 N.m), and
+    the loop under law = 1 comes to rest at q*. The reaction wheel's Vd_hat has q* = 0 as
+    its stationary point at any estimate without a shift."""
     _, C = _modules("flexible_joint")
     est = C.ESTIMATOR_MODEL(**{name: value for name, value, *_ in C.PARAMETERS})
     pi = math.pi
-    assert abs(est.ce_law(0.0, pi, pi, 0.0, 0.0, 0.0059, 0.0, 0.0021)[0]) < 1e-12
-    assert est.ce_law(0.0, pi, pi, 0.0, 0.0, *TRUE["flexible_joint"])[0] == \
-        pytest.approx(1.9149, abs=1e-3)
-    # the pole-placing law (law = 2) adds a correction that vanishes at q*: the same offset
-    assert est.placed_law(0.0, pi, pi, 0.0, 0.0, *TRUE["flexible_joint"])[0] == \
-        pytest.approx(1.9149, abs=1e-3)
+    for M in ((0.0059, 0.0, 0.0021), TRUE["flexible_joint"], (0.004, 1e-4, 0.002)):
+        assert abs(est.ce_law(0.0, pi, pi, 0.0, 0.0, *M)[0]) < 1e-12, M
+        assert abs(est.placed_law(0.0, pi, pi, 0.0, 0.0, *M)[0]) < 1e-12, M
     assert min(est.ce_conditions(*TRUE["flexible_joint"])) > 0
     law, x, _ = _run("flexible_joint", 3000)
-    np.testing.assert_allclose([x[0] - pi, x[1] - pi], [0.6466, 0.5579], atol=1e-3)
-    assert max(abs(x[2]), abs(x[3])) < 1e-9           # at rest there
+    np.testing.assert_allclose([x[0] - pi, x[1] - pi], [0.0, 0.0], atol=1e-6)
+    assert max(abs(x[2]), abs(x[3])) < 1e-6           # at rest there
     _, C = _modules("reaction_wheel")
     est = C.ESTIMATOR_MODEL(**{name: value for name, value, *_ in C.PARAMETERS})
     assert est.ce_law(0.0, 0.0, 0.0, 0.0, 0.0, *TRUE["reaction_wheel"])[0] == 0.0

@@ -13,8 +13,8 @@ M_true^-1 - M^-1``) and a law frozen at one of:
   law (``law = 1``) with its estimate frozen there;
 * ``("placed", estimate)``: the pole-placing law (``law = 2``) frozen at an estimate.
 
-The largest real part of the eigenvalues says whether the frozen loop is exponentially
-stable; ``docs/design.md`` section 11 maps it over inertias scaled 0.5x to 2x and beyond.
+The largest real part of the eigenvalues at the equilibrium says whether the frozen loop is
+exponentially stable; ``docs/design.md`` section 11 maps it over inertias scaled 0.5x to 2x and beyond.
 Standard library, numpy and the generated modules only.
 """
 import importlib.util
@@ -94,14 +94,17 @@ def closed_loop(M_true, law="nominal", mods=None):
 
 
 def eigenvalues(M_true, law="nominal", mods=None):
-    """Eigenvalues of the frozen closed loop linearised at the origin."""
+    """Eigenvalues of the frozen closed loop linearised at its equilibrium ``(q*, 0)`` (the
+    plant module's ``EQUILIBRIUM``)."""
+    mods = mods or modules()
     f = closed_loop(np.asarray(M_true, dtype=float), law, mods)
-    n = 4
+    star = np.concatenate([mods[0].EQUILIBRIUM, np.zeros(len(mods[0].EQUILIBRIUM))])
+    n = len(star)
     J = np.zeros((n, n))
     for i in range(n):
         e = np.zeros(n)
         e[i] = EPS
-        J[:, i] = (f(e) - f(-e)) / (2 * EPS)
+        J[:, i] = (f(star + e) - f(star - e)) / (2 * EPS)
     return np.linalg.eigvals(J)
 
 
