@@ -11,6 +11,7 @@ files with :func:`loop_from_files`, so that running the IWIP needs no sympy.
 """
 import functools
 import hashlib
+import re
 import tomllib
 from pathlib import Path
 
