@@ -147,8 +147,6 @@ def _offers_estimating(data):
     """True when a description's loop offers the run ``estimating``, read from the file as
     the generator decides it (``controller.runtime``): measured coordinates, two of them,
     one input, and ``M``, ``G`` and ``Md`` that name no coordinate (the constant design)."""
-    import re
-
     coords = data.get("coordinates", {}).get("q", [])
     model, design = data.get("model", {}), data.get("design", {})
     inputs = model.get("inputs", [])
