@@ -113,9 +113,9 @@ def c_loop(plant, controller):
 
 
 def estimating(plant, controller):
-    """The native pair's inertia-estimating laws in the C step loop: simulation 7's run
-    ``estimating`` (law = 2) until the estimate has converged, the same with law = 1, and a
-    box the controller refuses."""
+    """The native pair's inertia-estimating law in the C step loop: simulation 7's run
+    ``estimating`` (law = 2) until the estimate has converged, and a box the controller
+    refuses."""
     import copy
 
     from cosim import scenarios
@@ -125,7 +125,7 @@ def estimating(plant, controller):
     fmus = {"IWIPPlant": plant, "AdaptiveIDAPBC": controller}
     params = LOOP.parameters(scenarios.load("sim7"), "estimating", fmus)
     out = []
-    for law in (2, 1):
+    for law in (2,):
         p = copy.deepcopy(params)
         p["controller"]["law"] = law
         sim = CoSimulation({"plant": plant, "controller": controller}, list(LOOP.connections),

@@ -148,10 +148,11 @@ def _with(**changes):
     ({"design.region": None}, symbolic.DesignFailure, "needs an operating region"),
     ({"design.region": {"q3": [0, 1]}}, system.DescriptionError, "'q3' is not a coordinate"),
     ({"design.region": {"q1": [1, 0]}}, system.DescriptionError, "low must be below high"),
-    ({"design.Md": [["sqrt(2)*c*sqrt(L**2 + q1**2)", "c*(L**2 + q1**2)"],
-                    ["c*(L**2 + q1**2)", "c*(L**2 + q1**2)**(3/2)*(k2 - 30*q1**2)"]]},
-     symbolic.DesignFailure, "Md loses definiteness there; Md > 0 holds on the grid for q1 "
-                             "in [-0.49, 0.49]"),
+    pytest.param(         # 35 s of design; the cart-pole's check names the same failure
+        {"design.Md": [["sqrt(2)*c*sqrt(L**2 + q1**2)", "c*(L**2 + q1**2)"],
+                       ["c*(L**2 + q1**2)", "c*(L**2 + q1**2)**(3/2)*(k2 - 30*q1**2)"]]},
+        symbolic.DesignFailure, "Md loses definiteness there; Md > 0 holds on the grid for q1 "
+                                "in [-0.49, 0.49]", marks=pytest.mark.slow),
 ])
 def test_refusals_name_the_condition(changes, error, words):
     with pytest.raises(error, match=re.escape(words)):

@@ -82,6 +82,7 @@ def test_check_names_where_md_loses_definiteness():
         symbolic.design(system.from_dict(data, "<cp>")).check()
 
 
+@pytest.mark.slow         # 40 s: two designs; test_check_names_where_md_loses_definiteness stays
 def test_idapbc_design_reports_where_md_loses_definiteness(tmp_path, capsys):
     """What `idapbc design` prints: over the shipped region (|q1| <= 1.2) the design passes
     and names the smallest eigenvalue of Md there; a copy whose region reaches |q1| = pi/2

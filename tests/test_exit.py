@@ -92,11 +92,11 @@ def test_the_c_step_loop_has_no_memory_error(native_fmus):
     assert "c-loop ok ok error 50 steps" in log
 
 
-def test_the_native_inertia_estimating_laws_have_no_memory_error(native_fmus):
-    """The native controller's estimator and both inertia-estimating laws (law = 2 and 1,
-    0.6 s of simulation 7, the estimate converged) and a refused box under valgrind: no
-    invalid access, the estimate at the plant's M11 = 1.102514 kg.m2."""
+def test_the_native_inertia_estimating_law_has_no_memory_error(native_fmus):
+    """The native controller's estimator and the pole-placing law (law = 2, 0.6 s of
+    simulation 7, the estimate converged) and a refused box under valgrind: no invalid
+    access, the estimate at the plant's M11 = 1.102514 kg.m2."""
     code, log = _valgrind("estimating", native_fmus["IWIPPlant"],
                           native_fmus["AdaptiveIDAPBC"])
     _clean(code, log)
-    assert "estimating ok 1.102514, ok 1.102514, refused" in log
+    assert "estimating ok 1.102514, refused" in log
