@@ -29,20 +29,18 @@ one eigenvalue exactly 0.
 Standard library, numpy, scipy and the generated modules only (no sympy).
 """
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from cosim import scenarios
 from cosim.core import metrics
 from cosim.studies import inertia
 
 #: Relative step of the central differences (on a state of order 1).
 EPS = 1e-7
-#: The scenarios of the inertia uncertainty (thesis section 4.5) compared here.
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 #: Integrator tolerances of :func:`simulate`.
 RTOL, ATOL = 1e-11, 1e-13
 #: The multiples ``rho`` of :func:`ki_rule` compared in :func:`comparison`.
@@ -285,13 +283,11 @@ def simulate(loop, x0, stop, step=1e-3, xi0=0.0, hold=True, integrator="rk4", rt
 
 
 def scenario(name):
-    """``(D11 [1/(kg.m2)], x0, stop [s], step [s])`` of a scenario file (e.g. ``"sim7"``)."""
-    with open(SCENARIOS / f"{name}.toml", "rb") as fh:
-        sc = tomllib.load(fh)
-    plant = sc.get("plant", {})
+    """``(D11 [1/(kg.m2)], x0, stop [s], step [s])`` of a shipped scenario (e.g. ``"sim7"``)."""
+    sc = scenarios.load(name)
+    plant = sc.parameters.get("plant", {})
     x0 = tuple(plant.get(k, 0.0) for k in ("q1_0", "q2_0", "p1_0", "p2_0"))
-    return (sc.get("uncertainty", {}).get("D11", 0.0), x0, sc["experiment"]["stop"],
-            sc["experiment"]["step"])
+    return sc.uncertainty.get("D11", 0.0), x0, sc.stop, sc.step
 
 
 def run(name, KI=0.0, d=0.0, mods=None, stop=None, hold=True, output="passive", x0=None):
