@@ -42,6 +42,14 @@ def outputs_in(unit):
                  for name, u, text in OUTPUTS)
 
 
+def controller_outputs(generated):
+    """Every output of a generated controller's FMU, in order: :data:`OUTPUTS` in its input
+    unit (:func:`outputs_in`), then the inertia estimate's (``ESTIMATE_OUTPUTS``, when its
+    design offers the inertia-estimating laws)."""
+    return (outputs_in(getattr(generated, "INPUT_UNIT", "N.m"))
+            + tuple(getattr(generated, "ESTIMATE_OUTPUTS", ())))
+
+
 #: The controller FMU's parameters beside its design's, in order: ``(name, kind, start, unit,
 #: description)``; ``phi``'s description is followed by the regressor codes of the system.
 PARAMETERS = (

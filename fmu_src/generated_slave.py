@@ -16,8 +16,7 @@ import math
 from fmu_common import (AdaptiveLawState, guarded_initialization, guarded_outputs,
                         guarded_step, MAX_STATE)
 from adaptive_law import GeneratedAdaptive, INERTIA_LAWS, PLACING_LAW, InertiaEstimatingLaw
-from adaptive_law import OUTPUTS as CONTROLLER_OUTPUTS
-from adaptive_law import outputs_in
+from adaptive_law import controller_outputs
 from adaptive_law import PARAMETERS as CONTROLLER_PARAMETERS
 
 
@@ -178,9 +177,9 @@ class GeneratedControllerLogic(AdaptiveLawState):
         self.time, self._law = 0.0, None
         self.real_inputs(gen.INPUTS)
         self._estimate_outputs = getattr(gen, "ESTIMATE_OUTPUTS", ())
-        self._zeros = (0.0,) * (len(CONTROLLER_OUTPUTS) + len(self._estimate_outputs))
-        self.real_outputs(outputs_in(getattr(gen, "INPUT_UNIT", "N.m"))
-                          + tuple(self._estimate_outputs))
+        outputs = controller_outputs(gen)
+        self._zeros = (0.0,) * len(outputs)
+        self.real_outputs(outputs)
         self.apply_start_values()
 
     _measured = False
@@ -221,6 +220,9 @@ class GeneratedControllerLogic(AdaptiveLawState):
             self._measured = int(self.input_coordinates) == 1
             self._from_measured = model.from_measured
         self._estimating = False
+        # the estimate's outputs under the other laws: their start values
+        self._start_estimate = tuple(float(getattr(self, name + "_0"))
+                                     for name, *_ in self._estimate_outputs)
         if self._estimator_rows:
             law = int(self.law)
             if law not in (0,) + INERTIA_LAWS:
@@ -272,8 +274,7 @@ class GeneratedControllerLogic(AdaptiveLawState):
             if self._estimating:
                 out = law.outputs(self.time, *self.inputs[self._n:]) + law.theta
             else:
-                out = law.outputs(self.time, *self._state()) + tuple(
-                    float(getattr(self, name + "_0")) for name, *_ in self._estimate_outputs)
+                out = law.outputs(self.time, *self._state()) + self._start_estimate
             if not math.isfinite(sum(out)):
                 self.log_error(f"{self.modelName}: outputs not finite for inputs "
                                f"{self._used()}; u = 0 until the inputs are finite again")

@@ -25,7 +25,7 @@ from cosim.core import fmi
 from cosim.systems.generated import _module
 from fmu_src.adaptive_law import INPUT_COORDINATES
 from fmu_src.fmu_common import MAX_STATE
-from fmu_src.adaptive_law import OUTPUTS as CONTROLLER_OUTPUTS
+from fmu_src.adaptive_law import controller_outputs
 from fmu_src.adaptive_law import PARAMETERS as CONTROLLER_PARAMETERS
 
 NATIVE_SRC = Path(fmu_src.__file__).resolve().parent / "native"
@@ -58,8 +58,7 @@ def _roles(md, module):
     params = [row[0] for row in module.PARAMETERS]
     inputs = [row[0] for row in module.INPUTS]
     plant = hasattr(module, "STATE") and hasattr(module, "OUTPUTS")
-    outputs = [row[0] for row in (module.OUTPUTS if plant else CONTROLLER_OUTPUTS
-                                  + tuple(getattr(module, "ESTIMATE_OUTPUTS", ())))]
+    outputs = [row[0] for row in (module.OUTPUTS if plant else controller_outputs(module))]
     state = [row[0] + "_0" for row in module.STATE] if plant else []
     special = {row[0] for row in CONTROLLER_PARAMETERS} | {INPUT_COORDINATES}
     estimator = [row[0] for row in getattr(module, "ESTIMATOR", ())]
