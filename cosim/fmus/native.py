@@ -8,12 +8,16 @@ functions, statuses, logging, FMU state, the plant's and the controller's behavi
 model (``<Model>_model.c``, from the same symbolic design as the Python runtime: see
 :mod:`controller.codegen.c`), ``variables.c`` (written here from the model description:
 each value reference's type, causality, start value and role) and the FMI headers.
-``sources/buildDescription.xml`` lists them for tools that compile source FMUs; the binary
-for this platform is compiled with :func:`fmpy.build.build_platform_binary` (CMake and a C
-compiler). The binary needs only the C library and libm: no Python.
+``sources/buildDescription.xml`` lists them for tools that compile source FMUs. The binary
+for this platform is compiled with fmpy's CMake project (the one
+:func:`fmpy.build.build_platform_binary` uses; CMake and a C compiler), and elsewhere than on
+Windows the Windows x64 binary too, with the same project, sources and build type and the
+mingw-w64 cross compiler, when it is installed. The binaries need only the C library and libm (on
+Linux glibc 2.17 or later, ``fmu_src/native/portable.h``): no Python.
 """
 import math
 import shutil
+import sys
 import tempfile
 import uuid
 import xml.etree.ElementTree as ET
@@ -30,11 +34,17 @@ from fmu_src.adaptive_law import PARAMETERS as CONTROLLER_PARAMETERS
 
 NATIVE_SRC = Path(fmu_src.__file__).resolve().parent / "native"
 #: The hand-written C every native FMU carries.
-WRAPPER = ("slave_common.h", "plant_logic.h", "controller_logic.h", "noop_logic.h")
+WRAPPER = ("portable.h", "slave_common.h", "plant_logic.h", "controller_logic.h",
+           "noop_logic.h")
 #: The FMI binding (the one file to compile) and the standard's headers, per FMI version.
 BINDING = {2: "fmi2_slave.c", 3: "fmi3_slave.c"}
 HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
            3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+#: The folder of each platform's binary, per FMI version.
+BINARY_DIRS = {"linux": {2: "linux64", 3: "x86_64-linux"},
+               "windows": {2: "win64", 3: "x86_64-windows"}}
+#: Debian's cross compiler for Windows x64 (package gcc-mingw-w64-x86-64).
+MINGW = "x86_64-w64-mingw32-gcc"
 TOOL = "adaptive-idapbc native (C generated from the system description)"
 
 
@@ -174,18 +184,44 @@ def _headers(fmi):
     return [folder / h for h in HEADERS[fmi]]
 
 
-def _compile(unzip, build_dir, model):
-    """fmpy's CMake project for the source FMU in ``unzip``, configured and built quietly."""
+def cross_compiler():
+    """The path of the mingw-w64 cross compiler for Windows x64, or None."""
+    return shutil.which(MINGW)
+
+
+def _compile(unzip, build_dir, model, target=None, c_flags=None):
+    """fmpy's CMake project for the source FMU in ``unzip``, configured and built quietly:
+    for this platform (``target`` None) or, ``target="windows"``, for Windows x64 with the
+    mingw-w64 cross compiler, into ``binaries/win64`` (FMI 3.0: ``x86_64-windows``). The
+    same project, sources and build type (Release) either way; ``c_flags`` is added to
+    CMAKE_C_FLAGS."""
     import subprocess
 
     import fmpy
+    from fmpy import read_model_description
     from fmpy.build import create_cmake_settings
 
     build_dir.mkdir()
-    options = {} if fmpy.system == "windows" else {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}
-    create_cmake_settings(unzip, build_dir, cmake_options=options)    # libm: sin, cos, ...
+    windows = target == "windows" or (target is None and fmpy.system == "windows")
+    options = {} if windows else {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}  # libm: sin, ...
+    create_cmake_settings(unzip, build_dir, cmake_options=options)
+    defines = [f"-DCMAKE_C_FLAGS={c_flags}"] if c_flags else []
+    if target == "windows" and fmpy.system != "windows":
+        compiler = cross_compiler()
+        if compiler is None:
+            raise NativeBuildError(f"a Windows binary of {model} needs {MINGW} (Debian: "
+                                   "apt-get install gcc-mingw-w64-x86-64)")
+        fmi = read_model_description(str(unzip)).fmiVersion[0]
+        folder = (unzip / "binaries" / BINARY_DIRS["windows"][int(fmi)]).as_posix()
+        # the project enables C++ too, which it does not compile: the C cross compiler
+        # stands in, unchecked, so that no mingw C++ compiler is needed
+        defines += ["-DCMAKE_SYSTEM_NAME=Windows", "-DCMAKE_SYSTEM_PROCESSOR=AMD64",
+                    f"-DCMAKE_C_COMPILER={compiler}", f"-DCMAKE_CXX_COMPILER={compiler}",
+                    "-DCMAKE_CXX_COMPILER_WORKS=TRUE", f"-DFMI_TARGET_DIR:STRING={folder}"]
+    elif target not in (None, "windows"):
+        raise NativeBuildError(f"target {target!r} is not built here (use None or windows)")
     source = Path(fmpy.__file__).resolve().parent / "c-code"
-    for cmd in (["cmake", "-S", str(source), "-B", str(build_dir)],
+    for cmd in (["cmake", "-S", str(source), "-B", str(build_dir), *defines],
                 ["cmake", "--build", str(build_dir), "--target", "install", "--config",
                  "Release"]):
         done = subprocess.run(cmd, capture_output=True, text=True)
@@ -194,14 +230,31 @@ def _compile(unzip, build_dir, model):
             raise NativeBuildError(f"compiling {model} failed: {' '.join(cmd[:2])}:\n"
                                    + "\n".join(tail) + "\n(is a C compiler installed? "
                                    "Debian: apt-get install gcc)")
+    if target == "windows":         # the DLL's import library: for linking, not for an FMU
+        for lib in (unzip / "binaries").rglob("*.lib"):
+            lib.unlink()
 
 
-def build_native_fmu(python_fmu, loop, model, out_path, noop=False, fmi=2):
+_NOTED = []
+
+
+def _note_no_windows():
+    """One line on stderr, once per process: the FMUs are built without Windows binaries."""
+    if not _NOTED:
+        _NOTED.append(True)
+        print(f"idapbc: note: {MINGW} not found: the native FMUs get no Windows binary "
+              "(Debian: apt-get install gcc-mingw-w64-x86-64)", file=sys.stderr)
+
+
+def build_native_fmu(python_fmu, loop, model, out_path, noop=False, fmi=2, windows=None):
     """Compile the native twin of ``python_fmu`` (the pythonfmu FMU of ``model`` in
     ``loop``, FMI version ``fmi``) into ``out_path`` (``noop``: the same interface doing
-    nothing)."""
+    nothing). The binary for this platform always; on a platform other than Windows also
+    the Windows x64 binary, cross-compiled with mingw-w64: ``windows`` None builds it when
+    the cross compiler is found (and notes once on stderr when it is not), True requires
+    it, False skips it."""
+    import fmpy
     from fmpy import read_model_description
-
 
     if shutil.which("cmake") is None:
         raise NativeBuildError("native FMUs need CMake: pip install cmake (the extra "
@@ -225,6 +278,11 @@ def build_native_fmu(python_fmu, loop, model, out_path, noop=False, fmi=2):
         (src / "variables.c").write_text(variables_c(md, _module(module_path), guid, noop))
         (src / "buildDescription.xml").write_text(build_description(model, fmi))
         _compile(unzip, Path(tmp) / "build", model)
+        if fmpy.system != "windows" and windows is not False:
+            if windows or cross_compiler() is not None:
+                _compile(unzip, Path(tmp) / "build-windows", model, target="windows")
+            else:
+                _note_no_windows()
         partial = out_path.with_name(f".{out_path.name}.part")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
             for f in sorted(unzip.rglob("*")):

@@ -9,6 +9,7 @@
  * range or a step the integrator cannot take is fmi2Error at fmi2DoStep; the FMU state
  * saved before such a step restores the instance bit for bit. Nothing here calls abort or
  * exit, and every loop is bounded. */
+#include "portable.h"
 #include "fmi2Functions.h"
 #include "model.c"
 #include "variables.c"

@@ -9,6 +9,7 @@
  * range or a step the integrator cannot take is fmi3Error at fmi3DoStep. fmi3DoStep never
  * asks for event handling, early return or termination. Model exchange, scheduled
  * execution, clocks, other variable types and derivatives are refused with fmi3Error. */
+#include "portable.h"
 #include "fmi3Functions.h"
 #include "model.c"
 #include "variables.c"
