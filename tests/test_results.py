@@ -80,3 +80,28 @@ def test_a_run_without_adaptive_term_is_not_called_adaptive(monkeypatch, tmp_pat
 def test_theta_hat_axis_has_the_unit_of_the_estimated_parameter(monkeypatch, tmp_path, name,
                                                                 unit):
     assert _theta_axis(_figure(monkeypatch, tmp_path, name)).get_ylabel().endswith(unit)
+
+
+def test_csv_writer_writes_the_bytes_of_numpy_savetxt(tmp_path):
+    """write_csv against numpy.savetxt(fmt="%.17g") on values that stress the format
+    (signed zeros, subnormals, extremes, nan, inf, integers, 1/3) and over several chunks:
+    the files are compared byte for byte."""
+    from cosim.core import results
+
+    rng = np.random.default_rng(7)
+    n = 2 * results.CSV_CHUNK + 17
+    data = np.zeros(n, dtype=[(k, float) for k in ("time", "q1", "u")] + [("k", np.int64)])
+    data["time"] = np.arange(n) * 1e-3
+    data["q1"] = rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n)
+    data["q1"][:8] = [0.0, -0.0, 5e-324, -1.7976931348623157e308, np.nan, np.inf, -np.inf,
+                      1 / 3]
+    data["u"] = rng.standard_normal(n)
+    data["k"] = rng.integers(-2**40, 2**40, n)
+    for rows in (data, data[:0], data[:1]):
+        path = write_csv(tmp_path / "fast.csv", rows, ("time", "u"))
+        names = ["time", "u", "q1", "k"]
+        table = (np.column_stack([rows[k] for k in names]) if len(rows)
+                 else np.zeros((0, len(names))))
+        np.savetxt(tmp_path / "savetxt.csv", table, delimiter=",", fmt="%.17g",
+                   header=",".join(f'"{k}"' for k in names), comments="")
+        assert path.read_bytes() == (tmp_path / "savetxt.csv").read_bytes()

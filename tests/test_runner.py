@@ -174,3 +174,28 @@ def test_a_sweep_shows_its_progress_on_a_terminal(tmp_path, fmus):
                     stream=tty)
     last = tty.text.rstrip("\n").split("\r")[-1]
     assert last.startswith("sweep two") and "4/4 simulations, " in last and "done in" in last
+
+
+def test_figure_worker_draws_in_its_child_reports_its_errors_and_falls_back(tmp_path):
+    """The child process draws the figure (the fallback is not called), an error of drawing
+    there is raised by wait(), and a child killed before its job makes the fallback draw."""
+    from cosim import scenarios
+    from cosim.running.figures import FigureWorker, figure_text
+    from tests.test_results import _table
+
+    text, called = figure_text(scenarios.load("sim2")), []
+    results = {"standard": _table(), "adaptive": _table()}
+    worker = FigureWorker(fallback=lambda *a, **k: called.append(a))
+    worker.submit(text, results, tmp_path / "a.png", 0.8)
+    worker.wait()
+    assert (tmp_path / "a.png").stat().st_size > 0 and called == []
+    worker = FigureWorker(fallback=lambda *a, **k: called.append(a))
+    worker.submit(text, results, tmp_path / "missing" / "b.png", 0.8)
+    with pytest.raises(FileNotFoundError):
+        worker.wait()
+    worker = FigureWorker(fallback=lambda *a, **k: called.append(a[2]))
+    worker.child.kill()
+    worker.child.wait()
+    worker.submit(text, results, tmp_path / "c.png", 0.8)
+    worker.wait()
+    assert called == [tmp_path / "c.png"]

@@ -47,15 +47,32 @@ def sample(result, every):
     return result[rows]
 
 
+#: Rows formatted per string operation by :func:`write_csv`.
+CSV_CHUNK = 4096
+
+
 def write_csv(path, result, first=("time",)):
     """Write a structured array as CSV, the columns ``first`` first; readable by
-    fmpy.util.read_csv. 17 significant digits, so every double reads back exactly."""
+    fmpy.util.read_csv. 17 significant digits, so every double reads back exactly.
+
+    The bytes are those of ``numpy.savetxt(f, data, delimiter=",", fmt="%.17g",
+    header=header, comments="")``, which formats each row with Python's ``%`` operator:
+    the same operator here, over :data:`CSV_CHUNK` rows at a time.
+    """
     names = [n for n in first if n in result.dtype.names]
     names += [n for n in result.dtype.names if n not in names]
     data = np.column_stack([result[n] for n in names]) if len(result) else np.zeros((0, len(names)))
     header = ",".join(f'"{n}"' for n in names)
-    return _atomic_write(path, lambda f: np.savetxt(f, data, delimiter=",", fmt="%.17g",
-                                                    header=header, comments=""))
+    row = ",".join(["%.17g"] * len(names)) + "\n"
+
+    def write(f):
+        if header:
+            f.write(header + "\n")
+        for start in range(0, len(data), CSV_CHUNK):
+            block = data[start:start + CSV_CHUNK]
+            f.write((row * len(block)) % tuple(block.ravel().tolist()))
+
+    return _atomic_write(path, write)
 
 
 def write_json(path, obj):

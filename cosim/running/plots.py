@@ -5,6 +5,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from cosim.running.figures import figure_text
+
 #: Points per line at most: the extremes of each of this many bins (a panel is ~500 px).
 BINS = 1000
 
@@ -22,8 +24,6 @@ PANELS = (("q1", "$q_1$ [rad]"), ("q2", "$q_2$ [rad]"),
           ("theta_hat", r"$\hat\theta$"), ("u", "$u$ [N m]"))
 #: The symbol each panel's label starts with (its unit follows, from the FMUs).
 SYMBOLS = {"q1": "$q_1$", "q2": "$q_2$", "p1": "$p_1$", "p2": "$p_2$", "u": "$u$"}
-#: theta_hat's label when the closed loop names none for the regressor (phi = 0: nothing).
-NO_ESTIMATE = r"$\hat\theta$ [-]"
 NO_ADAPTIVE_TERM = "adaptive run, phi = 0 (no adaptive term)"
 
 
@@ -44,15 +44,10 @@ def labels(units=None):
     return out
 
 
-def _phi(scenario):
-    """The controller's regressor code (0 when not set, as the FMU's default)."""
-    return int(scenario.parameters.get("controller", {}).get("phi", 0))
-
-
-def _styles(scenario):
+def _styles(phi):
     """Line styles of the runs; with phi = 0 the "adaptive" run is the standard law."""
     styles = {run: dict(style) for run, style in STYLE.items()}
-    if _phi(scenario) == 0:
+    if phi == 0:
         styles["adaptive"]["label"] = NO_ADAPTIVE_TERM
     return styles
 
@@ -77,13 +72,18 @@ def envelope(t, y, bins=BINS):
 def scenario_figure(scenario, results, path, theta_true=None, window=None, units=None):
     """Six panels, standard and adaptive overlaid; ``window`` limits the time axis [s];
     ``units`` (``{signal: unit}``, as the FMUs declare them) sets the axes' units."""
+    return draw(figure_text(scenario), results, path, theta_true, window, units)
+
+
+def draw(text, results, path, theta_true=None, window=None, units=None):
+    """:func:`scenario_figure` with the scenario's :func:`figure_text` ``text``."""
     fig = Figure(figsize=(11, 8.5))
     FigureCanvasAgg(fig)
     axes = fig.subplots(3, 2, sharex=True)
-    styles = _styles(scenario)
+    styles = _styles(text["phi"])
     for ax, (name, label) in zip(axes.flat, labels(units).items()):
         if name == "theta_hat":
-            label = scenario.loop.estimate_labels.get(_phi(scenario), NO_ESTIMATE)
+            label = text["estimate_label"]
         for run, data in results.items():            # zorder sets which trace is on top
             if name == "theta_hat" and run == "estimating":
                 continue                 # its theta_hat is the estimate of M11, not theta
@@ -98,11 +98,11 @@ def scenario_figure(scenario, results, path, theta_true=None, window=None, units
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[2, 0].legend(loc="best", fontsize=8)
-    title = scenario.title or scenario.name
+    title = text["title"]
     if window:
         title += f" - first {window:g} s"
-    if scenario.thesis:
-        title += f"\n(thesis {scenario.thesis})"
+    if text["thesis"]:
+        title += f"\n(thesis {text['thesis']})"
     fig.suptitle(title, fontsize=11)
     # fixed margins (tight_layout measured every label and cost a third of the figure's
     # time), widened on the left when a y label sticks out (wide tick labels: -0.00022)
@@ -118,3 +118,22 @@ def scenario_figure(scenario, results, path, theta_true=None, window=None, units
         fig.align_ylabels(axes[:, 0])
     fig.savefig(path, dpi=110)
     return path
+
+
+def serve(jobs, answers):
+    """The drawing process's loop: ``(args, kwargs)`` of :func:`draw` pickled one after
+    another on the binary stream ``jobs``, until ``None``; for each, ``("ok", path)`` or
+    ``("error", exception)`` pickled on ``answers``."""
+    import pickle
+
+    while (job := pickle.load(jobs)) is not None:
+        try:
+            answer = ("ok", draw(*job[0], **job[1]))
+        except Exception as err:                     # noqa: BLE001 - sent to the parent
+            try:
+                pickle.dumps(err)
+            except Exception:                        # noqa: BLE001
+                err = RuntimeError(f"{type(err).__name__}: {err}")
+            answer = ("error", err)
+        pickle.dump(answer, answers)
+        answers.flush()

@@ -1,5 +1,4 @@
 """Run scenarios through the FMUs: the closed loop, files, metrics and figures."""
-import contextlib
 import math
 import signal
 import sys
@@ -12,6 +11,11 @@ from cosim.core import metrics as metrics_mod
 from cosim.core.master import GAUSS_SEIDEL, MasterError
 from cosim.core.results import sample, write_csv, write_json
 from cosim.fmus.build import DEFAULT_DIR, default_fmus, ensure_fmus, stderr_log
+from cosim.running.figures import FigureWorker, children_ignore_sigint, figure_text
+
+__all__ = ["DEFAULT_ROWS", "DeferredInterrupt", "FigureWorker", "Progress",
+           "children_ignore_sigint", "closed_loop", "output_stride", "run_scenario",
+           "signal_units", "simulate"]
 
 #: Rows a result file gets at most when no output interval is given (about 1.5 MB per run).
 DEFAULT_ROWS = 10_000
@@ -37,77 +41,6 @@ def output_stride(step, stop, output_interval=None):
 def closed_loop(scenario, run, fmus, order=GAUSS_SEIDEL):
     """The :class:`~cosim.core.master.CoSimulation` of ``scenario`` with controller ``run``."""
     return scenario.loop.cosimulation(scenario, run, fmus, order)
-
-
-class FigureWorker:
-    """Draws figures in a child process, so that importing matplotlib and drawing overlap
-    the co-simulation and the writing of the result files. ``submit(...)`` takes
-    :func:`cosim.running.plots.scenario_figure`'s arguments; :meth:`wait` returns once every
-    figure is written and raises what drawing raised.
-    Where no child process can be started or it dies (for example a ``__main__`` read from
-    stdin, which a spawned child cannot import), the figures are drawn here instead.
-    """
-
-    def __init__(self):
-        from concurrent.futures import ProcessPoolExecutor
-        from multiprocessing import get_context
-
-        self.jobs, self.pool = [], None
-        main = getattr(sys.modules.get("__main__"), "__file__", None)
-        if main is not None and not Path(main).exists():
-            return                       # e.g. "<stdin>": a spawned child cannot start
-        try:
-            with children_ignore_sigint():      # Ctrl-C is the parent's: the child is quiet
-                self.pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"),
-                                                initializer=_ignore_sigint)
-                self.jobs.append((self.pool.submit(_import_plots), None))  # start it now
-        except (OSError, RuntimeError):
-            self.pool = None
-
-    def submit(self, *args, **kwargs):
-        from concurrent.futures.process import BrokenProcessPool
-
-        if self.pool is not None:
-            try:
-                self.jobs.append((self.pool.submit(_draw, *args, **kwargs), (args, kwargs)))
-                return
-            except BrokenProcessPool:
-                pass
-        _draw(*args, **kwargs)
-
-    def wait(self):
-        from concurrent.futures.process import BrokenProcessPool
-
-        try:
-            for job, call in self.jobs:
-                try:
-                    job.result()
-                except BrokenProcessPool:
-                    if call is not None:
-                        _draw(*call[0], **call[1])
-        finally:
-            if self.pool is not None:
-                self.pool.shutdown(cancel_futures=True)
-
-
-@contextlib.contextmanager
-def children_ignore_sigint():
-    """Processes started inside this block start with SIGINT ignored (an ignored signal is
-    inherited through exec, and Python then installs no KeyboardInterrupt handler): Ctrl-C,
-    which the terminal sends to every process of the job, interrupts the parent alone, which
-    shuts its children down, and no child prints a traceback."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-
-
-def _ignore_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class DeferredInterrupt:
@@ -145,16 +78,11 @@ class DeferredInterrupt:
         return False
 
 
-# The figures are drawn in a separate process, which imports matplotlib while the parent
-# simulates; the parent never imports it.
-def _import_plots():
-    import cosim.running.plots  # noqa: F401
-
-
 def _draw(*args, **kwargs):
-    from cosim.running.plots import scenario_figure
+    """:func:`cosim.running.plots.draw` in this process (matplotlib imported here)."""
+    from cosim.running.plots import draw
 
-    return scenario_figure(*args, **kwargs)
+    return draw(*args, **kwargs)
 
 
 class Progress:
@@ -280,7 +208,7 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
     first = ("time",) + tuple(name for _, name in scenario.loop.recorded())
     results, written, mets, status, t0 = {}, {}, {}, "ok", time.perf_counter()
     cosim_s = 0.0
-    figures = FigureWorker()
+    figures = FigureWorker(fallback=_draw)
     try:
         for run in scenario.runs:
             bar = Progress(f"{scenario.name} {run}") if show_progress else None
@@ -303,9 +231,10 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
                 status = "error"
         target.mkdir(parents=True, exist_ok=True)
         units = signal_units(scenario.loop, fmus)
-        figures.submit(scenario, written, target / f"{scenario.name}.png", theta, units=units)
+        text = figure_text(scenario)
+        figures.submit(text, written, target / f"{scenario.name}.png", theta, units=units)
         if scenario.zoom:
-            figures.submit(scenario, written, target / f"{scenario.name}_zoom.png", theta,
+            figures.submit(text, written, target / f"{scenario.name}_zoom.png", theta,
                            window=scenario.zoom, units=units)
         for run, data in written.items():          # while the figures are drawn
             write_csv(target / f"{run}.csv", data, first)
