@@ -1,21 +1,40 @@
 """The design report of ``idapbc design SYSTEM``: markdown, formulas as text or LaTeX."""
 import numpy as np
+import sympy as sp
 
 
-def _tidy(expr, state):
-    import sympy as sp
+#: The largest expression, in sympy operations, that the report tidies (expands and collects
+#: in the state): a larger one, or one whose expanded form exceeds this, prints as derived.
+#: Expanding a rational law multiplies out its numerators (the TORA's u_ida: 786 operations,
+#: 200849 expanded), which is both unreadable and slower than the design itself.
+TIDY_LIMIT = 400
 
-    """``expr`` collected in the state and its functions, each coefficient factored."""
+
+def _tidy(expr, state, untidied=None):
+    """``expr`` collected in the state and its functions, each coefficient factored; printed
+    as derived when it or its expanded form exceeds :data:`TIDY_LIMIT` operations (then its
+    size is appended to ``untidied``)."""
     if isinstance(expr, sp.MatrixBase):
-        return expr.applyfunc(lambda e: _tidy(e, state))
-    expr = sp.expand(expr)
-    atoms = sorted({a for a in expr.atoms(sp.Function) if a.free_symbols & state}, key=str)
-    return sp.collect(expr, atoms + sorted(state & expr.free_symbols, key=str), sp.factor)
+        return expr.applyfunc(lambda e: _tidy(e, state, untidied))
+    expr = sp.sympify(expr)
+    size = sp.count_ops(expr)
+    if size > TIDY_LIMIT:
+        return _keep(expr, size, untidied)
+    expanded = sp.expand(expr)
+    if sp.count_ops(expanded) > TIDY_LIMIT:
+        return _keep(expr, size, untidied)
+    atoms = sorted({a for a in expanded.atoms(sp.Function) if a.free_symbols & state}, key=str)
+    return sp.collect(expanded, atoms + sorted(state & expanded.free_symbols, key=str),
+                      sp.factor)
+
+
+def _keep(expr, size, untidied):
+    if untidied is not None:
+        untidied.append(size)
+    return expr
 
 
 def _fmt(expr, latex):
-    import sympy as sp
-
     if isinstance(expr, (float, int, np.floating)):
         return f"{float(expr):.6g}"
     if latex:
@@ -25,8 +44,6 @@ def _fmt(expr, latex):
 
 def _numeric(expr, values):
     """``expr`` with the parameter values substituted, floats to 6 digits."""
-    import sympy as sp
-
     return sp.N(expr.subs(values), 6)
 
 
@@ -50,8 +67,6 @@ def kinetic_ode(d):
     """The kinetic ODE ``G_perp A G_perp^T`` of a design with M(q) in the generic entries
     ``m11, m12, m22`` of ``Md(q_r)`` and their derivatives ``m11', ...`` (what a user's Md
     must solve; the designer's ``d.kinetic_ode`` is it with the description's Md, 0)."""
-    import sympy as sp
-
     qr = d.system.q[d.r]
     names = ("m11", "m12", "m22")
     m11, m12, m22 = (sp.Function(name)(qr) for name in names)
@@ -87,8 +102,6 @@ def _kinetic_line(d, f, latex):
 def _characteristics_lines(d, f, n):
     """The potential matching of a design with M(q), along the characteristics of
     lambda(q_r)."""
-    import sympy as sp
-
     s = d.system
     qr, qs = s.q[d.r], s.q[1 - d.r]
     lr, ls = f"lambda_{d.r + 1}", f"lambda_{2 - d.r}"
@@ -104,13 +117,19 @@ def _characteristics_lines(d, f, n):
 def report(d, latex=False, overrides=None):
     """The design ``d`` (a :class:`controller.symbolic.SymbolicDesign`) as markdown: the
     model, the solved matching equation, the law, the regressors, the numbers and checks."""
-    import sympy as sp
-
     s = d.system
     state = set(s.q) | set(s.p) | {s.t}
-    f = lambda e: _fmt(_tidy(e, state), latex)            # noqa: E731
     v = d.values(overrides)
-    n = lambda e: _fmt(_tidy(_numeric(e, v), state), latex)  # noqa: E731
+
+    def f(expr):                        # tidied where that is cheap, else marked as derived
+        untidied = []
+        text = _fmt(_tidy(expr, state, untidied), latex)
+        return text + (f" (printed as derived: {max(untidied)} operations, above the "
+                       f"report's tidy limit of {TIDY_LIMIT})" if untidied else "")
+
+    def n(expr):
+        return f(_numeric(expr, v))
+
     checks = d.check(overrides)
     of_r = f"({s.q[d.r]})" if d.varying else ""        # lambda(q_r) for M(q)
     lines = [f"# IDA-PBC design: {s.title or s.name} (`{s.name}`)", ""]
