@@ -151,7 +151,7 @@ def _cmd_roa(args):
     try:
         r = roa(scenario, out, samples=args.samples, delta=args.theta_bound, seed=args.seed,
                 stop=args.stop, workers=args.workers, runtime=args.runtime,
-                fmu_dir=args.fmu_dir)
+                fmu_dir=args.fmu_dir, full_horizon=args.full_horizon)
     except CertificateError as err:
         raise UsageError(str(err)) from None
     print(f"{scenario.name}: c* = {r['c_star']:.6g} J, Delta = {r['delta']:.4g}, K = "
@@ -380,6 +380,9 @@ def parser():
     ro.add_argument("--runtime", choices=RUNTIMES, default="native",
                     help="FMUs to run: native (default) or python")
     ro.add_argument("--out", help="output directory (results/roa/SCENARIO)")
+    ro.add_argument("--full-horizon", action="store_true",
+                    help="run every simulation to --stop (by default a run ends once it "
+                    "falls or settles in the certified set)")
     ro.set_defaults(func=_cmd_roa)
     ls = sub.add_parser("list", help="list the scenarios of every system")
     ls.set_defaults(func=_cmd_list)

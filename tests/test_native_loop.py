@@ -178,3 +178,24 @@ def test_the_floor_times_the_bare_calls_and_reports_a_failing_one(native_fmus):
     stiff["plant"]["r2"] = 1e5
     with pytest.raises(MasterError, match="the FMI floor failed with status 3"):
         dataclasses.replace(sim, parameters=stiff).floor(1.0, 1e-3)
+
+
+def test_the_settling_event_ends_both_loops_at_the_same_point(native_fmus):
+    """sim3's adaptive run from q1(0) = 0.2 with roa's settling event (certificate.settle_spec,
+    the band of q1(0) = 0.2): both loops end with status "settled" at the same step, with the
+    same message and records bit for bit; with levels of 0 J the event never fires and the
+    run reaches its stop."""
+    from cosim.studies import certificate, sweep
+
+    s = scenarios.load("sim3")
+    spec = certificate.settle_spec(s)
+    event = sweep.settle_event(spec, {"plant.q1_0": 0.2})
+    sim = s.loop.cosimulation(s, "adaptive", native_fmus)
+    res = {mode: dataclasses.replace(sim, step_loop=mode).run(
+        20.0, s.step, stop_when=s.loop.stop_when, settle_when=event)
+        for mode in (PYTHON_LOOP, C_LOOP)}
+    _assert_same(res)
+    assert res[C_LOOP].status == "settled" and 0 < res[C_LOOP].steps < 20000
+    never = dataclasses.replace(event, w_level=0.0, s_level=0.0)
+    assert dataclasses.replace(sim, step_loop=C_LOOP).run(
+        2.0, s.step, settle_when=never).status == "ok"

@@ -472,6 +472,38 @@ def _split(ref):
     return comp, var
 
 
+@dataclass(frozen=True)
+class Settle:
+    """The settling event of a run (docs/certificates.md): with ``Hd`` and ``theta_hat`` the
+    outputs ``hd`` and ``theta_hat`` of ``component``, the run ends at the first recorded
+    point where
+
+        W = Hd - hd_min + (theta_hat - theta)^2 / (2 K) < w_level   and   Hd - hd_min < s_level
+
+    (``hd_min`` the lowest Hd [J], ``theta`` the true parameter, ``K`` the adaptation gain,
+    the levels in J). The C loop evaluates the same expression in the same order."""
+
+    component: str
+    hd: str
+    theta_hat: str
+    hd_min: float
+    theta: float
+    K: float
+    w_level: float
+    s_level: float
+
+    def event(self, hd, theta_hat):
+        """W [J] where the event holds at these outputs, else None."""
+        s = hd - self.hd_min
+        e = theta_hat - self.theta
+        w = s + e * e * (0.5 / self.K)
+        return w if w < self.w_level and s < self.s_level else None
+
+    def message(self, w, t):
+        return (f"settled: W = {w:.6g} J < {self.w_level:.6g} J, Hd - Hd_min < "
+                f"{self.s_level:.6g} J at t = {t:.6g} s")
+
+
 @dataclass
 class CoSimulation:
     """A set of FMUs, their connections and parameters.
@@ -505,7 +537,8 @@ class CoSimulation:
     initial_exchange: bool = True
     step_loop: str = AUTO
 
-    def run(self, stop, step, start=0.0, progress=None, stop_when=None, reuse=False):
+    def run(self, stop, step, start=0.0, progress=None, stop_when=None, reuse=False,
+            settle_when=None):
         """Co-simulate from ``start`` to ``stop`` [s] with communication step ``step`` [s].
 
         ``progress(k, n)`` is called about a hundred times. ``stop_when = (component,
@@ -513,6 +546,9 @@ class CoSimulation:
         or the output is not finite; so does an FMI 3.0 FMU that asks to terminate. An FMU
         error ends the run: the returned result keeps what was computed and has
         ``status = "error"`` and the message.
+
+        ``settle_when``: a :class:`Settle`; the run ends with ``status = "settled"`` at the
+        first recorded point (after ``stop_when``'s check) where its event holds.
 
         ``reuse``: keep the instantiated FMUs of a closed loop that needs no Python (native
         FMUs) in this process and reset them for the next run of the same FMUs and
@@ -538,7 +574,8 @@ class CoSimulation:
             c_loop = self._c_loop(comps)
             keep = reuse and not any(c.pythonfmu for c in comps.values())
             loop = self._loop_c if c_loop else self._loop
-            return loop(comps, links, recorder, start, step, n, progress, stop_when)
+            return loop(comps, links, recorder, start, step, n, progress, stop_when,
+                        settle_when)
         finally:
             if keep:
                 _POOL[key] = comps
@@ -699,9 +736,23 @@ class CoSimulation:
         return RunResult(outputs=outputs, status=status, message=message,
                          steps=max(recorded - 1, 0), table=table)
 
-    def _loop(self, comps, links, recorder, start, step, n, progress, stop_when):
+    @staticmethod
+    def _settle(comps, settle):
+        """``(component, Hd index, theta_hat index, settle)`` of a :class:`Settle`, or None."""
+        if settle is None:
+            return None
+        c = comps.get(settle.component)
+        for var in (settle.hd, settle.theta_hat):
+            if c is None or var not in c.out_index:
+                raise MasterError(f"settling event names unknown output "
+                                  f"{settle.component}.{var}")
+        return c, c.out_index[settle.hd], c.out_index[settle.theta_hat], settle
+
+    def _loop(self, comps, links, recorder, start, step, n, progress, stop_when,
+              settle_when=None):
         clist = list(comps.values())
         watch = self._watch(comps, stop_when)
+        settle = self._settle(comps, settle_when)
         jacobi = self.order == JACOBI
         report = max(1, n // 100)
         status, message, recorded = "ok", "", 0
@@ -730,6 +781,12 @@ class CoSimulation:
                     if not abs(value) <= limit:
                         status, message = "stopped", self._exceeded(watch, value, t)
                         break
+                if settle is not None:
+                    c, i, j, ev = settle
+                    w = ev.event(c.rec[c.base + i], c.rec[c.base + j])
+                    if w is not None:
+                        status, message = "settled", ev.message(w, t)
+                        break
                 if k == n:
                     break
                 for c in clist:
@@ -742,16 +799,24 @@ class CoSimulation:
             status, message = "error", str(err)
         return self._result(recorder, recorded, start, step, n, progress, status, message)
 
-    def _loop_c(self, comps, links, recorder, start, step, n, progress, stop_when):
+    def _loop_c(self, comps, links, recorder, start, step, n, progress, stop_when,
+                settle_when=None):
         """:meth:`_loop` in C: the same FMI calls, in chunks of a hundredth of the run."""
         clist = list(comps.values())
         watch = self._watch(comps, stop_when)
         watched = None if watch is None else (clist.index(watch[0]), *watch[1:])
+        settle = self._settle(comps, settle_when)
+        event = None
+        if settle is not None:
+            c, i, j, ev = settle
+            event = native_loop.lc_settle(clist.index(c), i, j, ev.hd_min, ev.theta,
+                                          0.5 / ev.K, ev.w_level, ev.s_level)
         program = self._program(clist, links)
         report = max(1, n // 100)
         k = 0
         while True:
-            r = program.run(self.order == JACOBI, start, step, k, k + report, n, watched)
+            r = program.run(self.order == JACOBI, start, step, k, k + report, n, watched,
+                            event)
             if r.why != native_loop.RUNNING:
                 break
             k += report
@@ -760,6 +825,8 @@ class CoSimulation:
         status, message = "ok", ""
         if r.why == native_loop.STOPPED:
             status, message = "stopped", self._exceeded(watch, r.value, r.t)
+        elif r.why == native_loop.SETTLED:
+            status, message = "settled", settle[3].message(r.value, r.t)
         elif r.why == native_loop.TERMINATE:
             status, message = "stopped", clist[r.comp].terminated(r.t + step)
         elif r.why == native_loop.ERROR:

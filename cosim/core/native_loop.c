@@ -58,7 +58,18 @@ typedef struct {
     double value;               /* the watched output, LC_STOPPED */
 } lc_result;
 
-enum { LC_RUNNING = 0, LC_DONE = 1, LC_STOPPED = 2, LC_TERMINATE = 3, LC_ERROR = 4 };
+/* The settling event: the energy certificate's sublevel set reached (docs/certificates.md).
+ * With Hd and theta_hat the outputs hd and th of component comp,
+ *   W = Hd - hd_min + (theta_hat - theta)^2 inv2K < w_level  and  Hd - hd_min < s_level
+ * at a recorded point ends the run (comp < 0: no such event). */
+typedef struct {
+    int comp;
+    size_t hd, th;              /* output indices of Hd and theta_hat in comp */
+    double hd_min, theta, inv2K, w_level, s_level;
+} lc_settle;
+
+enum { LC_RUNNING = 0, LC_DONE = 1, LC_STOPPED = 2, LC_TERMINATE = 3, LC_ERROR = 4,
+       LC_SETTLED = 5 };
 enum { CALL_GET = 0, CALL_SET = 1, CALL_STEP = 2 };
 
 static int read_outputs(lc_component *c)
@@ -126,12 +137,14 @@ static int fail(lc_result *r, int why, int comp, int call, int status, double t)
 
 /* Points k0 .. k1 - 1 (and n, the last, without a step): exchange, record, check, step.
  * ``watch_comp`` < 0: no stop condition; else |rec[watch_index]| > limit or not finite ends
- * the run. Returns r->why: LC_RUNNING (k1 reached), LC_DONE (point n recorded), or why it
- * ended; r->recorded counts the complete rows. */
+ * the run. ``settle`` (NULL or comp < 0: none): its event, checked after the stop condition,
+ * ends the run with LC_SETTLED (r->value: W). Returns r->why: LC_RUNNING (k1 reached),
+ * LC_DONE (point n recorded), or why it ended; r->recorded counts the complete rows. */
 int lc_run(lc_component *cs, int nc, const lc_link *links, int nl, int jacobi, double start,
            double h, long k0, long k1, long n, int watch_comp, size_t watch_index,
-           double limit, lc_result *r)
+           double limit, const lc_settle *settle, lc_result *r)
 {
+    if (settle && settle->comp < 0) settle = NULL;
     r->why = LC_RUNNING;
     r->recorded = k0;
     for (long k = k0; k < k1 && k <= n; k++) {
@@ -166,6 +179,16 @@ int lc_run(lc_component *cs, int nc, const lc_link *links, int nl, int jacobi, d
             if (!(fabs(v) <= limit)) {
                 r->value = v;
                 return fail(r, LC_STOPPED, watch_comp, CALL_GET, 0, t);
+            }
+        }
+        if (settle) {
+            const lc_component *c = cs + settle->comp;
+            double s = c->rec[c->base + settle->hd] - settle->hd_min;
+            double e = c->rec[c->base + settle->th] - settle->theta;
+            double w = s + e * e * settle->inv2K;
+            if (w < settle->w_level && s < settle->s_level) {
+                r->value = w;
+                return fail(r, LC_SETTLED, settle->comp, CALL_GET, 0, t);
             }
         }
         if (k == n) { r->why = LC_DONE; return LC_DONE; }

@@ -19,8 +19,8 @@ from pathlib import Path
 SOURCE = Path(__file__).with_name("native_loop.c")
 
 #: ``lc_result.why``: the chunk ended, the last point was recorded, the stop condition
-#: fired, an FMI 3.0 FMU asked to terminate, an FMI call failed.
-RUNNING, DONE, STOPPED, TERMINATE, ERROR = range(5)
+#: fired, an FMI 3.0 FMU asked to terminate, an FMI call failed, the settling event fired.
+RUNNING, DONE, STOPPED, TERMINATE, ERROR, SETTLED = range(6)
 #: ``lc_result.call``: the FMI call that failed.
 CALLS = ("get", "set", "step")
 
@@ -50,6 +50,12 @@ class lc_link(Structure):
     _fields_ = [("dst", c_int), ("n", c_size_t), ("vr", POINTER(c_uint)),
                 ("buf", POINTER(c_double)), ("src", POINTER(c_int)),
                 ("index", POINTER(c_size_t))]
+
+
+class lc_settle(Structure):
+    _fields_ = [("comp", c_int), ("hd", c_size_t), ("th", c_size_t), ("hd_min", c_double),
+                ("theta", c_double), ("inv2K", c_double), ("w_level", c_double),
+                ("s_level", c_double)]
 
 
 class lc_result(Structure):
@@ -122,7 +128,7 @@ def library():
         lib.lc_run.restype = c_int
         lib.lc_run.argtypes = [POINTER(lc_component), c_int, POINTER(lc_link), c_int, c_int,
                                c_double, c_double, c_long, c_long, c_long, c_int, c_size_t,
-                               c_double, POINTER(lc_result)]
+                               c_double, POINTER(lc_settle), POINTER(lc_result)]
         lib.lc_floor.restype = c_int
         lib.lc_floor.argtypes = [POINTER(lc_component), c_int, POINTER(lc_link), c_int,
                                  c_double, c_double, c_long]
@@ -169,13 +175,15 @@ class Program:
             slot.src, slot.index = src, index
         self.result = lc_result()
 
-    def run(self, jacobi, start, step, k0, k1, n, watch=None):
+    def run(self, jacobi, start, step, k0, k1, n, watch=None, settle=None):
         """Points ``k0 .. k1 - 1`` (``n``: the last); ``watch = (component index, output
-        index, limit)`` or None. Returns the :class:`lc_result` (``why``: RUNNING, DONE,
-        STOPPED, TERMINATE or ERROR)."""
+        index, limit)`` or None; ``settle``: an :class:`lc_settle` or None. Returns the
+        :class:`lc_result` (``why``: RUNNING, DONE, STOPPED, TERMINATE, ERROR or SETTLED)."""
         wc, wi, limit = watch if watch is not None else (-1, 0, 0.0)
         self.lib.lc_run(self.comps, self.nc, self.links, self.nl, int(jacobi), start, step,
-                        k0, k1, n, wc, wi, limit, ctypes.byref(self.result))
+                        k0, k1, n, wc, wi, limit,
+                        ctypes.byref(settle) if settle is not None else None,
+                        ctypes.byref(self.result))
         return self.result
 
     def floor(self, start, step, n):

@@ -154,12 +154,13 @@ _LOOP_DEFAULT = object()
 
 
 def simulate(scenario, run, fmus=None, step=None, stop=None, order=GAUSS_SEIDEL,
-             progress=None, stop_when=_LOOP_DEFAULT):
+             progress=None, stop_when=_LOOP_DEFAULT, settle_when=None):
     """Co-simulate one run; returns ``(merged structured array, RunResult)``.
 
     By default the run ends early, with ``status = "stopped"``, on the closed loop's stop
     condition (the IWIP's: the pendulum has fallen, |q1| > pi/2); ``stop_when=None`` runs
-    to the end. Native FMUs step in the C loop and stay instantiated for the next run of
+    to the end. ``settle_when`` (a :class:`~cosim.core.master.Settle`) also ends it, with
+    ``status = "settled"``. Native FMUs step in the C loop and stay instantiated for the next run of
     the same FMUs in this process (reset in between: :meth:`CoSimulation.run`'s ``reuse``).
     """
     fmus = default_fmus(scenario.loop, fmus)
@@ -167,7 +168,7 @@ def simulate(scenario, run, fmus=None, step=None, stop=None, order=GAUSS_SEIDEL,
     res = sim.run(stop=scenario.stop if stop is None else stop,
                   step=scenario.step if step is None else step, progress=progress,
                   stop_when=scenario.loop.stop_when if stop_when is _LOOP_DEFAULT
-                  else stop_when, reuse=True)
+                  else stop_when, reuse=True, settle_when=settle_when)
     return res.merged(), res
 
 

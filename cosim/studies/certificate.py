@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.core.metrics import FALLEN_ANGLE
+from cosim.core.metrics import BAND, FALLEN_ANGLE
 from cosim.core.results import write_json
 from cosim.fmus.build import default_fmus
 from cosim.scenarios import SCENARIO_DIR
@@ -129,14 +129,31 @@ def tune(scenario, delta=None):
 ROA_STOP = 60.0
 
 
+def settle_spec(scenario, E=None, c=None):
+    """The settling event of :func:`roa`'s runs (:func:`cosim.studies.sweep.settle_event`):
+    a run ends, classed converged, once ``W < c*`` with the true theta (it cannot fall
+    any more) and ``Hd - Hd_min`` is below the lowest value it takes on the edge of the
+    run's settling band ``|q1 - q1*| = BAND |q1(0) - q1*|`` (scaled from that edge at the
+    widest band, ``BAND pi/2``). ``E``, ``c``: the scenario's :class:`Energy` and ``c*``
+    when already computed."""
+    E = E or Energy(scenario)
+    c = level(scenario, E=E)["c_star"] if c is None else c
+    b_ref = BAND * FALLEN_ANGLE
+    return {"component": "controller", "hd": "Hd", "theta_hat": "theta_hat",
+            "hd_min": E._H0, "theta": _theta(scenario), "K": E.law.K, "w_level": c,
+            "q1_key": "plant.q1_0", "q1_eq": E.eq[0], "b_ref": b_ref,
+            "s_ref": level(scenario, boundary=b_ref, E=E)["boundary"]}
+
+
 def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=ROA_STOP, workers=None,
-        runtime="native", log=print, fmu_dir=None):
+        runtime="native", log=print, fmu_dir=None, full_horizon=False):
     """Monte Carlo of initial states in the (q1, p1) plane (q2 = p2 = 0) and the (q1, q2)
     plane (p = 0), half each, drawn from boxes 1.5 times the certified set's extent, run
     through the FMUs on Dask with the adaptive law; each run's class beside the certificate.
     The runs use the ``runtime`` FMUs in ``fmu_dir`` (default: dist/native or dist/fmu),
-    built there when missing or stale. Writes ``roa.json`` and ``roa.png`` into ``out_dir``;
-    returns the summary."""
+    built there when missing or stale. A run ends at its fall (the loop's stop condition)
+    or at its settling event (:func:`settle_spec`), unless ``full_horizon``. Writes
+    ``roa.json`` and ``roa.png`` into ``out_dir``; returns the summary."""
     t = tune(scenario, delta)
     c, delta, K = t["c_star"], t["delta"], t["K"]
     parameter = delta ** 2 / (2.0 * K)
@@ -164,12 +181,13 @@ def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=ROA_STOP, work
            "p1": 1.5 * extent[2]}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    settle = None if full_horizon else settle_spec(scenario, E, c)
     rows = []
     with cluster(workers=workers) as client:       # one start-up for both planes
         for plane, axes in (("q1p1", {"plant.q1_0": box["q1"], "plant.p1_0": box["p1"]}),
                             ("q1q2", {"plant.q1_0": box["q1"], "plant.q2_0": box["q2"]})):
             rows += _plane(scenario, E, out, plane, axes, eq, samples, seed, stop, runtime,
-                           fmu_dir, client, parameter, c, log)
+                           fmu_dir, client, parameter, c, log, settle)
     cert = [r for r in rows if r["certified"]]
     up = [r for r in rows if r["class"] in ("converged", "bounded")]
     result = {
@@ -178,7 +196,7 @@ def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=ROA_STOP, work
         "certified_fallen": sum(r["class"] == "fallen" for r in cert),
         "certified_not_up": sum(r["class"] not in ("converged", "bounded") for r in cert),
         "up": len(up), "up_outside_certified": sum(not r["certified"] for r in up),
-        "box": box, "stop": stop, "runtime": runtime}
+        "box": box, "stop": stop, "runtime": runtime, "full_horizon": bool(full_horizon)}
     result["conservatism"] = (result["up_outside_certified"] / len(up)) if up else None
     write_json(out / "roa.json", result)
     with open(out / "samples.json", "w") as f:
@@ -188,7 +206,7 @@ def roa(scenario, out_dir, samples=2000, delta=None, seed=1, stop=ROA_STOP, work
 
 
 def _plane(scenario, E, out, plane, axes, eq, samples, seed, stop, runtime, fmu_dir, client,
-           parameter, c, log):
+           parameter, c, log, settle=None):
     """The Monte Carlo of one plane of :func:`roa`: its rows (state, class, W(0),
     certified)."""
     rows = []
@@ -205,7 +223,7 @@ def _plane(scenario, E, out, plane, axes, eq, samples, seed, stop, runtime, fmu_
     spec.write_text("\n".join(lines) + "\n")
     log(f"{plane}: {samples // 2} initial states, {stop:g} s each ({runtime} FMUs)")
     summary = run_sweep(str(spec), out / plane, runtime=runtime, fmu_dir=fmu_dir,
-                        client=client)
+                        client=client, settle=settle)
     with open(Path(summary["dir"]) / "results.csv") as f:
         for r in csv.DictReader(f):
             x = [float(r["plant.q1_0"]), float(r.get("plant.q2_0") or 0.0),

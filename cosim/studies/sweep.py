@@ -147,12 +147,14 @@ def points(spec):
             for _ in range(n)]
 
 
-def task_key(run, point, stop, step, loop=None):
+def task_key(run, point, stop, step, loop=None, settle=None):
     """Identity of one simulation; a run ignores the parameters its closed loop declares
-    unused for it (the standard IDA-PBC run does not use K or theta_hat(0))."""
+    unused for it (the standard IDA-PBC run does not use K or theta_hat(0)); ``settle``
+    (:func:`evaluate`'s settling event), when given, is part of it."""
     unused = (loop or systems.get()).unused.get(run, ())
     relevant = {k: v for k, v in sorted(point.items()) if k not in unused}
-    text = json.dumps([run, relevant, stop, step], sort_keys=True)
+    text = json.dumps([run, relevant, stop, step] + ([settle] if settle else []),
+                      sort_keys=True)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
@@ -181,11 +183,14 @@ def _worker_fmus(blobs):
 def classify(m):
     """converged / bounded / diverged / fallen from the run's metrics.
 
-    fallen: |q1| > pi/2 (the run ended there); converged: the metrics' verdict; diverged:
+    fallen: |q1| > pi/2 (the run ended there); converged: the metrics' verdict, or a run
+    ended by its settling event (``status = "settled"``, :func:`settle_event`); diverged:
     non-finite or a swing still growing at the end (``tail_growth > GROWTH``); else bounded.
     """
     if m.get("status") == "error":
         return "error"
+    if m.get("status") == "settled":
+        return "converged"
     if m.get("fallen_at") is not None:
         return "fallen"
     if m["verdict"] == "converged":
@@ -196,8 +201,30 @@ def classify(m):
     return "bounded"
 
 
+def settle_event(settle, point):
+    """The :class:`~cosim.core.master.Settle` of a point, or None.
+
+    ``settle``: ``{"component", "hd", "theta_hat", "hd_min", "theta", "K", "w_level",
+    "q1_key", "q1_eq", "s_ref", "b_ref"}``. The state-part level is ``s_ref (b / b_ref)^2``,
+    ``b`` the settling band of the point's start (``metrics.BAND |q1(0) - q1*|``, 1e-4 rad
+    at ``q1(0) = q1*``) and ``s_ref`` the lowest ``Hd - Hd_min`` at ``|q1 - q1*| = b_ref``:
+    for ``b <= b_ref`` and a well whose ``(Hd - Hd_min) / dq1^2`` falls with ``dq1`` (the
+    IWIP's ``-a (1 - cos q1)``) it is below the lowest ``Hd - Hd_min`` on the band's edge.
+    """
+    if not settle:
+        return None
+    from cosim.core.master import Settle
+
+    q10 = point.get(settle["q1_key"], settle["q1_eq"]) - settle["q1_eq"]
+    b = metrics.BAND * abs(q10) if q10 != 0 else 1e-4
+    fields = {k: settle[k] for k in ("component", "hd", "theta_hat", "hd_min", "theta", "K",
+                                     "w_level")}
+    return Settle(**fields, s_level=settle["s_ref"] * (b / settle["b_ref"]) ** 2)
+
+
 def evaluate(task, blobs):
-    """Run one point on a worker; never raises (errors are recorded)."""
+    """Run one point on a worker; never raises (errors are recorded). ``task["settle"]``
+    (optional): the settling event of :func:`settle_event`, which ends a run early."""
 
     t0 = time.perf_counter()
     row = {"key": task["key"], "run": task["run"], **task["point"]}
@@ -205,13 +232,16 @@ def evaluate(task, blobs):
         s = _apply(task["scenario"], task["point"])
         s = replace(s, stop=task["stop"], step=task["step"])
         fmus = _worker_fmus(blobs)
-        data, res = simulate(s, task["run"], fmus)
+        data, res = simulate(s, task["run"], fmus,
+                             settle_when=settle_event(task.get("settle"), task["point"]))
         m = metrics.compute(data, s.loop.true_theta(s, fmus), res.status, s.loop.target)
         row.update({k: m[k] for k in ("settling_time", "overshoot", "peak_u", "iae_q1",
                                       "final_theta_hat", "ultimate_bound_q1", "final_q2",
                                       "fallen_at", "tail_growth")})
         row["class"] = classify(m)
         row["error"] = res.message if res.status == "error" else ""
+        if res.status == "settled":
+            row["settled_at"] = float(data["time"][-1])
     except Exception as err:            # a failing point is data, not the end of the sweep
         row.update({"class": "error", "error": f"{type(err).__name__}: {err}"})
     row["seconds"] = time.perf_counter() - t0
@@ -319,7 +349,8 @@ def _failed_row(task, err):
 
 
 def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir=None,
-              show_progress=True, stream=None, client=None, on_row=None, runtime="python"):
+              show_progress=True, stream=None, client=None, on_row=None, runtime="python",
+              settle=None):
     """Run a sweep; returns a summary dict (points, tasks computed, points per second).
 
     ``runtime``: the FMUs the workers run, python (pythonfmu) or native (C), built into
@@ -332,7 +363,8 @@ def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir=Non
 
     Hooks (for embedding and tests): ``client``, an existing ``dask.distributed.Client`` to
     use instead of starting one (``scheduler`` and ``workers`` are then ignored; the client is
-    left open); ``on_row(row)``, called in the driver after each row is written to the log.
+    left open); ``on_row(row)``, called in the driver after each row is written to the log;
+    ``settle``, the settling event of every adaptive run (:func:`settle_event`).
     """
     from dask.distributed import as_completed
 
@@ -348,11 +380,12 @@ def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir=Non
     tasks, seen = [], set()
     for p in pts:
         for run in spec["runs"]:
-            key = task_key(run, p, stop, step, spec["base_scenario"].loop)
+            event = settle if run == "adaptive" else None
+            key = task_key(run, p, stop, step, spec["base_scenario"].loop, event)
             if key not in seen:
                 seen.add(key)
                 tasks.append({"key": key, "run": run, "point": p, "stop": stop, "step": step,
-                              "scenario": spec["base_scenario"]})
+                              "scenario": spec["base_scenario"], "settle": event})
     log = out / "points.jsonl"
     done = read_done(log)
     todo = [t for t in tasks if t["key"] not in done]
@@ -399,7 +432,7 @@ def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir=Non
                         bar(len(written), len(todo))
             n_workers = len(client.scheduler_info()["workers"])
     elapsed = time.perf_counter() - t0
-    table = _table(spec, pts, done, stop, step)
+    table = _table(spec, pts, done, stop, step, settle)
     _write_table(out / "results.csv", table, spec)
     figures = maps(spec, table, out)
     summary = {"spec": spec["name"], "points": len(pts), "tasks": len(tasks),
@@ -414,11 +447,12 @@ def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir=Non
     return summary
 
 
-def _table(spec, pts, done, stop, step):
+def _table(spec, pts, done, stop, step, settle=None):
     rows = []
     for p in pts:
         for run in spec["runs"]:
-            r = dict(done[task_key(run, p, stop, step, spec["base_scenario"].loop)])
+            event = settle if run == "adaptive" else None
+            r = dict(done[task_key(run, p, stop, step, spec["base_scenario"].loop, event)])
             r.update(p)
             r["run"] = run
             rows.append(r)
