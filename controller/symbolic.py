@@ -22,13 +22,16 @@ From a :class:`controller.system.SystemDescription` it derives, with sympy:
 a strict minimum, Kv > 0) and reports the closed-loop linearisation's eigenvalues; a failed
 condition raises :class:`DesignFailure` naming it and by how much. Design time only.
 """
+import dataclasses
 from dataclasses import dataclass, field
 import math
 
 import numpy as np
 import sympy as sp
 
+from . import cache
 from .errors import DescriptionError, DesignFailure
+from .system import Quantity
 
 
 def _grad(f, xs):
@@ -282,6 +285,13 @@ def _constant(matrix, q, p, name, path):
 
 
 def design(system):
+    """The :class:`SymbolicDesign` of a system description, derived symbolically once per
+    description content and designer (kept in the user's cache, :mod:`controller.cache`)."""
+    return cache.memoized("design", system, lambda: _derive(system),
+                          lambda d: dataclasses.replace(d, system=system))
+
+
+def _derive(system):
     """Derive the :class:`SymbolicDesign` of a system description (symbolically)."""
     s = system
     q, p, n, path = s.q, s.p, s.n, s.path
@@ -602,11 +612,12 @@ class EstimationDesign:
 
 def estimation_design(d):
     """The :class:`EstimationDesign` of a constant-M design ``d`` with n = 2 and one input,
-    or a :class:`DesignFailure` naming why the class does not hold."""
-    from dataclasses import replace
+    or a :class:`DesignFailure` naming why the class does not hold (derived once per
+    description content and designer, as :func:`design`)."""
+    return cache.memoized("estimation", d.system, lambda: _derive_estimation(d), lambda e: e)
 
-    from .system import Quantity
 
+def _derive_estimation(d):
     s = d.system
     if d.varying or s.n != 2 or s.G.shape[1] != 1:
         raise DesignFailure(f"{s.path}: the inertia-estimating law is derived for constant M, "
@@ -617,7 +628,7 @@ def estimation_design(d):
     nominal = d.numeric(s.M, values)
     extra = {e.name: Quantity(e.name, e, float(nominal[i, j]), "kg.m2")
              for e, (i, j) in zip(entries, ((0, 0), (0, 1), (1, 1)))}
-    ce = design(replace(s, M=Mhat, parameters={**s.parameters, **extra}, uncertainty=()))
+    ce = design(dataclasses.replace(s, M=Mhat, parameters={**s.parameters, **extra}, uncertainty=()))
     u_ida, Hd_ce = _stationary_at_equilibrium(s, ce, Mhat)
     v = tuple(sp.Symbol(f"d{q.name}", real=True) for q in s.q)
     p_hat = Mhat * sp.Matrix(v)

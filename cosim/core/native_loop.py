@@ -16,6 +16,8 @@ import tempfile
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
+from controller.cache import cache_dir
+
 SOURCE = Path(__file__).with_name("native_loop.c")
 
 #: ``lc_result.why``: the chunk ended, the last point was recorded, the stop condition
@@ -61,15 +63,6 @@ class lc_settle(Structure):
 class lc_result(Structure):
     _fields_ = [("recorded", c_long), ("why", c_int), ("comp", c_int), ("call", c_int),
                 ("fmi_status", c_int), ("t", c_double), ("value", c_double)]
-
-
-def cache_dir():
-    """Where compiled loops are kept."""
-    root = os.environ.get("IDAPBC_CACHE")
-    if root:
-        return Path(root)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "idapbc"
 
 
 def _digest():
