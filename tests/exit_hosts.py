@@ -91,12 +91,13 @@ def master(plant, controller=None):
 
 def c_loop(plant, controller):
     """The native pair in the C step loop: a run, a reset and a second run of the pooled
-    instances in Jacobi order, a run that an FMU error ends, and the C floor."""
+    instances in Jacobi order, a run that an FMU error ends, a run that its settling event
+    ends at the first point, and the C floor."""
     import copy
     import dataclasses
 
     from cosim import scenarios
-    from cosim.core.master import JACOBI, CoSimulation
+    from cosim.core.master import JACOBI, CoSimulation, Settle
     from cosim.systems.iwip import LOOP
 
     fmus = {"IWIPPlant": plant, "AdaptiveIDAPBC": controller}
@@ -108,8 +109,12 @@ def c_loop(plant, controller):
     stiff = copy.deepcopy(params)
     stiff["plant"]["r2"] = 1e5
     failed = dataclasses.replace(sim, parameters=stiff).run(stop=0.05, step=1e-3)
+    settled = sim.run(stop=0.05, step=1e-3, settle_when=Settle(
+        "controller", "Hd", "theta_hat", hd_min=0.0, theta=0.8, K=1.08, w_level=1e9,
+        s_level=1e9))
     sim.floor(0.05, 1e-3)
-    print("c-loop", first.status, again.status, failed.status, first.steps, "steps")
+    print("c-loop", first.status, again.status, failed.status, settled.status, settled.steps,
+          first.steps, "steps")
 
 
 def estimating(plant, controller):

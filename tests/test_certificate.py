@@ -171,9 +171,11 @@ def test_roa_runs_both_planes_on_one_cluster_with_the_native_fmus(native_fmus, t
 
 def test_runs_ended_by_the_settling_event_keep_the_classes_of_the_full_horizon(native_fmus):
     """120 initial states of sim3's roa planes (seeded, half in each plane, over roa's boxes)
-    run to 60 s and again with the settling event: the classes are equal state by state, and
-    the event ends every converging run (measured: 118 of 120, the other 2 fell), at a
-    median of 15.2 s."""
+    and three starts of the 20,000-sample map that a weaker event (W < c* and the band's
+    energy alone) called converged, which the full horizon classes "diverged" (the estimate
+    past the frozen loop's stable interval, the swing regrowing from 40 s): run to 60 s and
+    again with the settling event, the classes are equal state by state, and the event ends
+    most converging runs (measured: 116 of the 118), at a median of 15.1 s."""
     import numpy as np
 
     from cosim.studies import sweep
@@ -185,6 +187,8 @@ def test_runs_ended_by_the_settling_event_keep_the_classes_of_the_full_horizon(n
     points = [{"plant.q1_0": rng.uniform(-np.pi / 2, np.pi / 2),
                **({"plant.p1_0": rng.uniform(-0.594, 0.594)} if i % 2 else
                   {"plant.q2_0": rng.uniform(-2508.0, 2508.0)})} for i in range(120)]
+    points += [{"plant.q1_0": q1, "plant.q2_0": q2} for q1, q2 in (
+        (0.6995365924, 2228.426639), (-0.560424606, -2113.389738), (0.6278338816, 2194.48232))]
 
     def rows(settle):
         return sweep.evaluate_batch([{"key": str(i), "run": "adaptive", "point": p,
@@ -192,8 +196,9 @@ def test_runs_ended_by_the_settling_event_keep_the_classes_of_the_full_horizon(n
                                       "settle": settle} for i, p in enumerate(points)], blobs)
 
     full, early = rows(None), rows(spec)
+    assert [r["class"] for r in full[-3:]] == ["diverged"] * 3
     assert [r["class"] for r in early] == [r["class"] for r in full]
     assert all(r["error"] == "" for r in full + early)
     ended = [r["settled_at"] for r in early if "settled_at" in r]
-    assert len(ended) == sum(r["class"] == "converged" for r in full) > 0.9 * len(points)
+    assert len(ended) >= 0.9 * sum(r["class"] == "converged" for r in full)
     assert np.median(ended) < 0.5 * 60.0

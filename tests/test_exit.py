@@ -86,10 +86,11 @@ def test_the_master_and_simulate_fmu_exit_without_a_use_after_free(any_fmus):
 
 def test_the_c_step_loop_has_no_memory_error(native_fmus):
     """The C step loop over the native pair under valgrind (runs, reset and reuse, Jacobi,
-    an FMU error mid-setup, the floor; about 40 s): no invalid access, no error."""
+    an FMU error mid-setup, the settling event, the floor; about 40 s): no invalid access,
+    no error."""
     code, log = _valgrind("c-loop", native_fmus["IWIPPlant"], native_fmus["AdaptiveIDAPBC"])
     _clean(code, log)
-    assert "c-loop ok ok error 50 steps" in log
+    assert "c-loop ok ok error settled 0 50 steps" in log
 
 
 def test_the_native_inertia_estimating_law_has_no_memory_error(native_fmus):

@@ -189,7 +189,7 @@ def test_the_settling_event_ends_both_loops_at_the_same_point(native_fmus):
 
     s = scenarios.load("sim3")
     spec = certificate.settle_spec(s)
-    event = sweep.settle_event(spec, {"plant.q1_0": 0.2})
+    event = sweep.settle_event(spec, {"plant.q1_0": 0.2}, 20.0, s.step)
     sim = s.loop.cosimulation(s, "adaptive", native_fmus)
     res = {mode: dataclasses.replace(sim, step_loop=mode).run(
         20.0, s.step, stop_when=s.loop.stop_when, settle_when=event)

@@ -478,10 +478,12 @@ class Settle:
     outputs ``hd`` and ``theta_hat`` of ``component``, the run ends at the first recorded
     point where
 
-        W = Hd - hd_min + (theta_hat - theta)^2 / (2 K) < w_level   and   Hd - hd_min < s_level
+        W = Hd - hd_min + (theta_hat - theta)^2 / (2 K) < w_level,   Hd - hd_min < s_level
+        and   theta_low < theta_hat < theta_high
 
     (``hd_min`` the lowest Hd [J], ``theta`` the true parameter, ``K`` the adaptation gain,
-    the levels in J). The C loop evaluates the same expression in the same order."""
+    the levels in J), at a point no later than ``until`` [s]. The C loop evaluates the same
+    expressions in the same order."""
 
     component: str
     hd: str
@@ -491,13 +493,17 @@ class Settle:
     K: float
     w_level: float
     s_level: float
+    theta_low: float = -math.inf
+    theta_high: float = math.inf
+    until: float = math.inf
 
     def event(self, hd, theta_hat):
         """W [J] where the event holds at these outputs, else None."""
         s = hd - self.hd_min
         e = theta_hat - self.theta
         w = s + e * e * (0.5 / self.K)
-        return w if w < self.w_level and s < self.s_level else None
+        inside = self.theta_low < theta_hat < self.theta_high
+        return w if w < self.w_level and s < self.s_level and inside else None
 
     def message(self, w, t):
         return (f"settled: W = {w:.6g} J < {self.w_level:.6g} J, Hd - Hd_min < "
@@ -781,7 +787,7 @@ class CoSimulation:
                     if not abs(value) <= limit:
                         status, message = "stopped", self._exceeded(watch, value, t)
                         break
-                if settle is not None:
+                if settle is not None and t <= settle[3].until:
                     c, i, j, ev = settle
                     w = ev.event(c.rec[c.base + i], c.rec[c.base + j])
                     if w is not None:
@@ -810,7 +816,8 @@ class CoSimulation:
         if settle is not None:
             c, i, j, ev = settle
             event = native_loop.lc_settle(clist.index(c), i, j, ev.hd_min, ev.theta,
-                                          0.5 / ev.K, ev.w_level, ev.s_level)
+                                          0.5 / ev.K, ev.w_level, ev.s_level, ev.theta_low,
+                                          ev.theta_high, ev.until)
         program = self._program(clist, links)
         report = max(1, n // 100)
         k = 0

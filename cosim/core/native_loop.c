@@ -60,12 +60,13 @@ typedef struct {
 
 /* The settling event: the energy certificate's sublevel set reached (docs/certificates.md).
  * With Hd and theta_hat the outputs hd and th of component comp,
- *   W = Hd - hd_min + (theta_hat - theta)^2 inv2K < w_level  and  Hd - hd_min < s_level
- * at a recorded point ends the run (comp < 0: no such event). */
+ *   W = Hd - hd_min + (theta_hat - theta)^2 inv2K < w_level,  Hd - hd_min < s_level  and
+ *   th_low < theta_hat < th_high
+ * at a recorded point t <= until ends the run (comp < 0: no such event). */
 typedef struct {
     int comp;
     size_t hd, th;              /* output indices of Hd and theta_hat in comp */
-    double hd_min, theta, inv2K, w_level, s_level;
+    double hd_min, theta, inv2K, w_level, s_level, th_low, th_high, until;
 } lc_settle;
 
 enum { LC_RUNNING = 0, LC_DONE = 1, LC_STOPPED = 2, LC_TERMINATE = 3, LC_ERROR = 4,
@@ -181,12 +182,14 @@ int lc_run(lc_component *cs, int nc, const lc_link *links, int nl, int jacobi, d
                 return fail(r, LC_STOPPED, watch_comp, CALL_GET, 0, t);
             }
         }
-        if (settle) {
+        if (settle && t <= settle->until) {
             const lc_component *c = cs + settle->comp;
             double s = c->rec[c->base + settle->hd] - settle->hd_min;
             double e = c->rec[c->base + settle->th] - settle->theta;
             double w = s + e * e * settle->inv2K;
-            if (w < settle->w_level && s < settle->s_level) {
+            double th = c->rec[c->base + settle->th];
+            if (w < settle->w_level && s < settle->s_level && th > settle->th_low
+                && th < settle->th_high) {
                 r->value = w;
                 return fail(r, LC_SETTLED, settle->comp, CALL_GET, 0, t);
             }

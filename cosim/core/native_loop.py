@@ -57,7 +57,8 @@ class lc_link(Structure):
 class lc_settle(Structure):
     _fields_ = [("comp", c_int), ("hd", c_size_t), ("th", c_size_t), ("hd_min", c_double),
                 ("theta", c_double), ("inv2K", c_double), ("w_level", c_double),
-                ("s_level", c_double)]
+                ("s_level", c_double), ("th_low", c_double), ("th_high", c_double),
+                ("until", c_double)]
 
 
 class lc_result(Structure):

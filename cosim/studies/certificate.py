@@ -129,18 +129,80 @@ def tune(scenario, delta=None):
 ROA_STOP = 60.0
 
 
+#: The settling event's decay rate [1/s]: the loop with the estimate frozen at theta_hat must
+#: have all eigenvalues at the equilibrium left of -SETTLE_RATE.
+SETTLE_RATE = 0.1
+
+
+def frozen_rate(scenario, theta_hat, fmus=None):
+    """Largest real part [1/s] of the eigenvalues of the adaptive closed loop linearised at
+    its equilibrium with the estimate frozen at ``theta_hat`` (``u = u_ida - Phi theta_hat``,
+    the plant of the scenario; central differences of the generated ``rhs`` and law)."""
+    from fmu_src.adaptive_law import U
+
+    law, params, _ = scenario.loop.model(scenario, "adaptive",
+                                         default_fmus(scenario.loop, fmus))
+    eq = np.array(scenario.loop.target_state(), dtype=float)
+    rhs, n, eps = scenario.loop.rhs, len(eq), 1e-7
+
+    def f(x):
+        return np.array(rhs(0.0, x, law.control(0.0, *x, theta_hat)[U], params))
+
+    J = np.zeros((n, n))
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = eps
+        J[:, i] = (f(eq + e) - f(eq - e)) / (2 * eps)
+    return float(np.max(np.linalg.eigvals(J).real))
+
+
+def frozen_interval(scenario, rate=SETTLE_RATE, fmus=None):
+    """``(low, high)``: the interval of estimates around the true theta on which the loop
+    with the estimate frozen decays faster than ``rate`` [1/s] (:func:`frozen_rate`), each end
+    found by doubling a step from theta and bisecting (to 1e-6 of the step); ``None`` when
+    the loop at the true theta is not that fast."""
+    theta = _theta(scenario)
+
+    def fast(th):
+        return frozen_rate(scenario, th, fmus) < -rate
+
+    if not fast(theta):
+        return None
+    ends = []
+    for side in (-1.0, 1.0):
+        step = 1e-3 * max(abs(theta), 1e-3)
+        while fast(theta + side * step) and step < 1e6 * max(abs(theta), 1.0):
+            step *= 2.0
+        if fast(theta + side * step):
+            ends.append(side * math.inf)
+            continue
+        lo, hi = 0.0, step
+        while hi - lo > 1e-6 * step:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if fast(theta + side * mid) else (lo, mid)
+        ends.append(theta + side * lo)
+    return tuple(ends)
+
+
 def settle_spec(scenario, E=None, c=None):
     """The settling event of :func:`roa`'s runs (:func:`cosim.studies.sweep.settle_event`):
-    a run ends, classed converged, once ``W < c*`` with the true theta (it cannot fall
-    any more) and ``Hd - Hd_min`` is below the lowest value it takes on the edge of the
+    a run ends, classed converged, once (i) ``W < c*`` with the true theta (it cannot fall
+    any more), (ii) ``Hd - Hd_min`` is below the lowest value it takes on the edge of the
     run's settling band ``|q1 - q1*| = BAND |q1(0) - q1*|`` (scaled from that edge at the
-    widest band, ``BAND pi/2``). ``E``, ``c``: the scenario's :class:`Energy` and ``c*``
-    when already computed."""
+    widest band, ``BAND pi/2``) and (iii) the estimate lies in :func:`frozen_interval`, where
+    the loop with the estimate frozen decays faster than :data:`SETTLE_RATE` (beyond it a
+    state at rest is driven off again while the estimate adapts back). ``E``, ``c``: the
+    scenario's :class:`Energy` and ``c*`` when already computed. None when the loop at the
+    true theta decays slower than :data:`SETTLE_RATE`."""
     E = E or Energy(scenario)
     c = level(scenario, E=E)["c_star"] if c is None else c
+    interval = frozen_interval(scenario, fmus=E.fmus)
+    if interval is None:
+        return None
     b_ref = BAND * FALLEN_ANGLE
     return {"component": "controller", "hd": "Hd", "theta_hat": "theta_hat",
             "hd_min": E._H0, "theta": _theta(scenario), "K": E.law.K, "w_level": c,
+            "theta_low": interval[0], "theta_high": interval[1],
             "q1_key": "plant.q1_0", "q1_eq": E.eq[0], "b_ref": b_ref,
             "s_ref": level(scenario, boundary=b_ref, E=E)["boundary"]}
 

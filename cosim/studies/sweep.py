@@ -201,15 +201,18 @@ def classify(m):
     return "bounded"
 
 
-def settle_event(settle, point):
-    """The :class:`~cosim.core.master.Settle` of a point, or None.
+def settle_event(settle, point, stop, step):
+    """The :class:`~cosim.core.master.Settle` of a point of a run of ``stop`` [s] at ``step``
+    [s], or None.
 
     ``settle``: ``{"component", "hd", "theta_hat", "hd_min", "theta", "K", "w_level",
-    "q1_key", "q1_eq", "s_ref", "b_ref"}``. The state-part level is ``s_ref (b / b_ref)^2``,
+    "theta_low", "theta_high", "q1_key", "q1_eq", "s_ref", "b_ref"}``. The state-part level is ``s_ref (b / b_ref)^2``,
     ``b`` the settling band of the point's start (``metrics.BAND |q1(0) - q1*|``, 1e-4 rad
     at ``q1(0) = q1*``) and ``s_ref`` the lowest ``Hd - Hd_min`` at ``|q1 - q1*| = b_ref``:
     for ``b <= b_ref`` and a well whose ``(Hd - Hd_min) / dq1^2`` falls with ``dq1`` (the
     IWIP's ``-a (1 - cos q1)``) it is below the lowest ``Hd - Hd_min`` on the band's edge.
+    The event may end the run only before the last ``metrics.TAIL`` of it (the window of its
+    ultimate bound, which then lies wholly after the event).
     """
     if not settle:
         return None
@@ -218,8 +221,10 @@ def settle_event(settle, point):
     q10 = point.get(settle["q1_key"], settle["q1_eq"]) - settle["q1_eq"]
     b = metrics.BAND * abs(q10) if q10 != 0 else 1e-4
     fields = {k: settle[k] for k in ("component", "hd", "theta_hat", "hd_min", "theta", "K",
-                                     "w_level")}
-    return Settle(**fields, s_level=settle["s_ref"] * (b / settle["b_ref"]) ** 2)
+                                     "w_level", "theta_low", "theta_high")}
+    n = int(round(stop / step))
+    return Settle(**fields, s_level=settle["s_ref"] * (b / settle["b_ref"]) ** 2,
+                  until=int((1.0 - metrics.TAIL) * n) * step)
 
 
 def evaluate(task, blobs):
@@ -233,7 +238,8 @@ def evaluate(task, blobs):
         s = replace(s, stop=task["stop"], step=task["step"])
         fmus = _worker_fmus(blobs)
         data, res = simulate(s, task["run"], fmus,
-                             settle_when=settle_event(task.get("settle"), task["point"]))
+                             settle_when=settle_event(task.get("settle"), task["point"],
+                                                      s.stop, s.step))
         m = metrics.compute(data, s.loop.true_theta(s, fmus), res.status, s.loop.target)
         row.update({k: m[k] for k in ("settling_time", "overshoot", "peak_u", "iae_q1",
                                       "final_theta_hat", "ultimate_bound_q1", "final_q2",
