@@ -31,7 +31,8 @@ from cosim.running.runner import simulate
 pytestmark = pytest.mark.wine
 
 HOST = Path(__file__).resolve().parent / "win_host.c"
-THESIS = [n for n in scenarios.available() if scenarios.load(n).system == "iwip"]
+#: The thesis' simulations 1-11 (docs/design.md section 8).
+THESIS = [n for n in scenarios.available() if n.startswith("sim") and n[3:].isdigit()]
 #: Closed loops run in both hosts: a disturbance, a friction and an inertia scenario, every
 #: run (standard, adaptive, estimating), LOOP_SECONDS each.
 LOOPS = ("sim2", "sim5", "sim7")
