@@ -206,14 +206,18 @@ def test_both_runtimes_run_the_law_bit_for_bit(described_fmus, compiler, system,
 
 def test_the_loops_shape_offers_the_run_estimating_as_the_loop_does():
     """A scenario is checked against the loop's shape, read from the description without
-    designing it: the two systems offer the run estimating as their generated loops do, the
-    M(q) systems (no [measured], M depending on q) do not."""
+    designing it: the two systems offer the runs estimating and rates (the standard law fed the
+    measurements) as their generated loops do, the M(q) systems (no [measured], M depending
+    on q) neither."""
     from cosim.systems import generated as gen
 
     for system in SCENARIO:
         assert gen.shape(system).runs == tuple(loop_mod.get(system).runs)
-        assert "estimating" in gen.shape(system).runs
+        assert {"estimating", "rates"} <= set(gen.shape(system).runs)
+        assert loop_mod.get(system).runs["rates"] == {
+            comp: {**values, "input_coordinates": 1}
+            for comp, values in loop_mod.get(system).runs["standard"].items()}
     for system in ("ball_and_beam", "cart_pole", "tora"):
-        assert "estimating" not in gen.shape(system).runs
+        assert not {"estimating", "rates"} & set(gen.shape(system).runs)
     for name in SCENARIO.values():
-        assert scenarios.load(name).runs == ("standard", "adaptive", "estimating")
+        assert scenarios.load(name).runs == ("standard", "adaptive", "estimating", "rates")

@@ -123,11 +123,12 @@ def test_the_terminal_table():
                         theta_true=0.5)
     lines = metrics.table([("sim0 adaptive", m), ("sim0 standard", {"verdict": "bounded"})])
     head, row, empty = lines.splitlines()
-    widths = [22, 9, 9, 8, 8, 9, 8, 10, 10, 9, 9]
-    keys = [None, "verdict", "settling_time", "overshoot", "peak_u", "int_u2", "iae_q1",
-            "final_theta_hat", "theta_error", "ultimate_bound_q1", "final_q2"]
-    names = ["run", "verdict", "settle[s]", "overs[%]", "peak|u|", "int u^2", "IAE q1",
-             "theta^", "err", "bound q1", "q2(T)"]
+    widths = [22, 9, 9, 8, 9, 8, 9, 8, 10, 10, 9, 9]
+    keys = [None, "verdict", "settling_time", "overshoot", "state_settling_time", "peak_u",
+            "int_u2", "iae_q1", "final_theta_hat", "theta_error", "ultimate_bound_q1",
+            "final_q2"]
+    names = ["run", "verdict", "settle[s]", "overs[%]", "state[s]", "peak|u|", "int u^2",
+             "IAE q1", "theta^", "err", "bound q1", "q2(T)"]
     assert len(head) == len(row) == len(empty) == sum(widths) + 2 * (len(widths) - 1)
     start = 0
     for w, key, name in zip(widths, keys, names):
@@ -205,3 +206,31 @@ def test_edges_of_the_fall():
     u = np.zeros(len(T))
     u[100] = np.inf
     assert metrics.compute(_run(0.2 * np.exp(-T), u=u))["verdict"] == "diverged"
+
+
+def test_per_coordinate_and_whole_state_settling():
+    """q1 = 0.2 e^-t, q2 = 3 e^-t cos(2 t) from q2(0) = 3 rad, then q2(0) = 0 with a bump:
+    each coordinate's band (2 % of its start, or 0.05 rad from a zero start), its settling
+    time (checked against the last sample outside, computed here), overshoot in % of its
+    start and final value; the whole state settles when the later coordinate does."""
+    q1 = 0.2 * np.exp(-T)
+    q2 = 3.0 * np.exp(-T) * np.cos(2 * T)
+    m = metrics.compute(_run(q1, q2=q2))
+    c = m["coordinates"]
+    assert c["q1"]["band"] == pytest.approx(0.004) and c["q2"]["band"] == pytest.approx(0.06)
+    last = np.nonzero(np.abs(q2) > 0.06)[0][-1]
+    assert c["q2"]["settling_time"] == pytest.approx(T[last + 1])
+    assert c["q1"]["settling_time"] == m["settling_time"]
+    assert m["state_settling_time"] == max(c["q1"]["settling_time"], c["q2"]["settling_time"])
+    assert m["settling_time_q2"] == c["q2"]["settling_time"]
+    assert m["overshoot_q2"] == pytest.approx(100 * np.max(-q2) / 3.0)
+    assert c["q2"]["final"] == q2[-1] and c["q1"]["peak"] == pytest.approx(0.2)
+    bump = 0.3 * T * np.exp(-T)
+    z = metrics.compute(_run(q1, q2=bump),
+                        bands=metrics.coordinate_bands(_run(q1, q2=bump), units={"q2": "m"}))
+    assert z["coordinates"]["q2"]["band"] == metrics.ZERO_START_BANDS["m"]
+    assert z["coordinates"]["q2"]["overshoot"] is None
+    last = np.nonzero(bump > 0.01)[0][-1]
+    assert z["settling_time_q2"] == pytest.approx(T[last + 1])
+    never = metrics.compute(_run(q1, q2=0.5 + 0 * T))
+    assert never["state_settling_time"] is None and never["settling_time"] is not None

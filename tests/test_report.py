@@ -22,7 +22,8 @@ def run(**kw):
          "settling_time": 5.0, "overshoot": 20.0, "peak_u": 1.34, "int_u2": 0.1,
          "iae_q1": 0.1, "final_theta_hat": 0.0, "theta_true": None, "theta_error": None,
          "ultimate_bound_q1": 1e-9, "final_q2": 0.0, "max_abs_q1": 0.2, "tail_growth": None,
-         "verdict": "converged"}
+         "verdict": "converged", "state_settling_time": 6.0, "settling_time_q2": 6.0,
+         "overshoot_q2": None, "coordinates": {}}
     m.update(kw)
     return m
 
@@ -458,3 +459,34 @@ def test_a_note_is_shown_whatever_the_verdict():
     metrics["adaptive"] = run(verdict="bounded", settling_time=2.25)
     j = report.judge_scenario(user(claim), metrics)
     assert (j.verdict, j.why, j.note) == (NOT, "because", "settled in 2.25 s")
+
+
+LAW_SCENARIOS = ("sim7", "sim8", "sim9", "sim10", "sim11", "reaction_wheel_inertia",
+                 "flexible_joint_inertia")
+
+
+@pytest.mark.parametrize("name", LAW_SCENARIOS)
+def test_the_law_claims_judge_the_whole_state_against_both_baselines(fake_analysis, name):
+    """The estimating runs' claims on synthetic metrics: the whole state settling no later
+    than under both the standard law and the rates run holds, than under rates alone is
+    partly, later than both fails; a q1 overshoot twice the baselines' changes nothing, and
+    the finding reports it beside the whole-state times."""
+    s = scenarios.load(name)
+    box = [float(c.split()[-1]) for c in s.law_claim["reproduced"] if "theta_hat_m" in c]
+    theta = 0.5 * (box[0] + box[1]) if len(box) == 2 else 0.0
+    est = {"final_abs_dq1": 0.0, "final_abs_dq2": 0.0, "theta_hat_min": theta,
+           "theta_hat_max": theta, "final_theta_hat": theta}
+    others = {"sim7": {r: run() for r in ("standard", "adaptive", "estimating", "rates")}}
+
+    def law(estimating, standard, rates):
+        M = {"standard": run(state_settling_time=standard), "adaptive": run(),
+             "estimating": run(state_settling_time=estimating, overshoot=80.0, **est),
+             "rates": run(state_settling_time=rates)}
+        return report.judge_law(s, M, {**others, name: M})
+
+    assert law(2.0, 3.0, 4.0).verdict == REPRODUCED
+    assert law(2.0, 1.0, 4.0).verdict == PARTLY
+    assert law(5.0, 3.0, 4.0).verdict == NOT
+    assert law(2.0, None, 4.0).verdict == REPRODUCED          # never settled: +infinity
+    j = law(2.0, 3.0, 4.0)
+    assert "80.0 %" in j.finding and "2 s" in j.finding and "4 s" in j.finding

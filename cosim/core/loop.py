@@ -24,6 +24,10 @@ class LoopError(ValueError):
     """A parameter or closed loop that does not exist; the message names the culprit."""
 
 
+#: The runs :class:`ClosedLoop` and :class:`Shape` derive ``"rates"`` from.
+STANDARD, ESTIMATING, RATES = "standard", "estimating", "rates"
+
+
 @dataclass(frozen=True)
 class Shape:
     """What a scenario file may name of a closed loop: its components, runs and
@@ -32,6 +36,11 @@ class Shape:
     components: tuple
     runs: tuple
     uncertainty: tuple
+
+    def __post_init__(self):
+        # the run "rates" of a loop with "estimating", as ClosedLoop derives it
+        if ESTIMATING in self.runs and STANDARD in self.runs and RATES not in self.runs:
+            object.__setattr__(self, "runs", tuple(self.runs) + (RATES,))
 
 
 @dataclass(frozen=True)
@@ -102,7 +111,9 @@ class ClosedLoop:
     stop_when : tuple or None
         ``(component, output, limit)``: a run ends early once ``|output| > limit``.
     runs : dict
-        ``{run: {component: {parameter: value}}}`` set on top of the scenario per run.
+        ``{run: {component: {parameter: value}}}`` set on top of the scenario per run; with
+        ``estimating`` and ``standard`` also ``rates``, the standard run with
+        ``input_coordinates = 1``.
     unused : dict
         ``{run: {"component.parameter", ...}}`` that do not change that run (sweeps share it).
     uncertainty : dict
@@ -155,6 +166,18 @@ class ClosedLoop:
     estimate_labels: dict = field(default_factory=dict)
     rim: object = None
     native_models: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        # a loop that offers "estimating" (the laws fed the measured angles and rates) also
+        # offers "rates": the standard law fed the same measurements, its momentum rebuilt
+        # with the nominal inertia (input_coordinates = 1)
+        if ESTIMATING in self.runs and RATES not in self.runs and STANDARD in self.runs:
+            run = {comp: dict(values) for comp, values in self.runs[STANDARD].items()}
+            run.setdefault("controller", {})["input_coordinates"] = 1
+            object.__setattr__(self, "runs", {**self.runs, RATES: run})
+            if STANDARD in self.unused:
+                object.__setattr__(self, "unused", {**self.unused,
+                                                    RATES: self.unused[STANDARD]})
 
     # -- FMUs ------------------------------------------------------------------------------
     def component_fmus(self, fmus):

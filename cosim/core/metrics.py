@@ -1,12 +1,17 @@
 """Metrics of one closed-loop run, from the recorded outputs; :data:`METRICS` declares them."""
 from dataclasses import dataclass
 import math
+import re
 
 import numpy as np
 
 FALLEN_ANGLE = math.pi / 2
 BAND = 0.02           # settling band, fraction of |q1(0)|
 TAIL = 0.10           # fraction of the run over which the ultimate bound is taken
+#: The settling band of a coordinate that starts at its target, by the coordinate's unit
+#: (as its FMU declares it); :data:`ZERO_START` in any other unit.
+ZERO_START_BANDS = {"rad": 0.05, "m": 0.01}
+ZERO_START = 0.05
 
 
 @dataclass(frozen=True)
@@ -41,6 +46,13 @@ METRICS = (
            "None if never", "s", label="settling time", heading="settle[s]"),
     Metric("overshoot", "largest excursion of q1 past zero, of |q1(0)|", "%",
            label="overshoot", heading="overs[%]", width=8),
+    Metric("state_settling_time", "time from which every coordinate q_i stays inside its band "
+           "(``coordinates``); None if never", "s", label="whole-state settling time",
+           heading="state[s]"),
+    Metric("settling_time_q2", "time from which q2 stays inside its band; None if never", "s",
+           label="q2 settling time"),
+    Metric("overshoot_q2", "largest excursion of q2 past its target, of |q2(0) - q2*|; None if "
+           "q2 starts there", "%", label="q2 overshoot"),
     Metric("peak_u", "max |u|", "N.m", label="peak abs(u)", heading="peak|u|", width=8),
     Metric("int_u2", "integral of u^2", "N2.m2.s", label="integral u^2", heading="int u^2"),
     Metric("iae_q1", "integral of |q1|", "rad.s", label="IAE q1", heading="IAE q1", width=8),
@@ -63,10 +75,53 @@ METRICS = (
     Metric("max_abs_q1", "max |q1| over the run", "rad"),
     Metric("tail_growth", "max |q1| over the last 10 % of the run divided by its max over "
            "50-60 %: above 1 the swing grows; None if that max is 0"),
+    Metric("coordinates", "per coordinate q_i: ``{band, settling_time, overshoot, final, "
+           "peak}`` (its band, the time from which it stays inside, its largest excursion past "
+           "the target in % of |q_i(0) - q_i*| (None if it starts there), its value at the "
+           "end and its largest |q_i - q_i*|, in its unit)", text=True),
 )
 
 
-def compute(result, theta_true=None, status="ok", target=None):
+def coordinates(result):
+    """The configuration coordinates ``q1, q2, ...`` a result records, in order."""
+    return [n for n in result.dtype.names if re.fullmatch(r"q\d+", n)]
+
+
+def coordinate_bands(result, target=None, units=None):
+    """``{coordinate: band}`` in each coordinate's unit: ``BAND |q_i(0) - q_i*|``, or for a
+    coordinate that starts at its target :data:`ZERO_START_BANDS` of its unit (``units``:
+    ``{name: unit}``, as the FMUs declare them), else :data:`ZERO_START`."""
+    target, units = target or {}, units or {}
+    out = {}
+    for name in coordinates(result):
+        start = abs(float(result[name][0]) - target.get(name, 0.0))
+        out[name] = (BAND * start if start > 0
+                     else ZERO_START_BANDS.get(units.get(name), ZERO_START))
+    return out
+
+
+def _settling(t, deviation, band):
+    """Time [s] from which ``|deviation| <= band`` to the end (0 if throughout); None if the
+    last sample is outside."""
+    outside = np.nonzero(np.abs(deviation) > band)[0]
+    if len(outside) == 0:
+        return 0.0
+    if outside[-1] == len(t) - 1:
+        return None
+    return float(t[outside[-1] + 1] - t[0])
+
+
+def _coordinate(t, deviation, band):
+    """The per-coordinate metrics of one coordinate's deviation from its target."""
+    start = deviation[0]
+    past = -np.sign(start) * deviation
+    return {"band": float(band), "settling_time": _settling(t, deviation, band),
+            "overshoot": (float(max(0.0, np.nanmax(past)) / abs(start) * 100.0)
+                          if start != 0 else None),
+            "final": float(deviation[-1]), "peak": float(np.nanmax(np.abs(deviation)))}
+
+
+def compute(result, theta_true=None, status="ok", target=None, bands=None):
     """Metrics of a run.
 
     Parameters
@@ -79,6 +134,9 @@ def compute(result, theta_true=None, status="ok", target=None):
     target : dict or None
         ``{"q1": value, "q2": value}``: the equilibrium the loop regulates to (0 where not
         given); q1 and q2 are measured from it.
+    bands : dict or None
+        ``{coordinate: band}`` in each coordinate's unit, for the per-coordinate and
+        whole-state settling (default: :func:`coordinate_bands` without units).
 
     Returns
     -------
@@ -133,6 +191,15 @@ def compute(result, theta_true=None, status="ok", target=None):
     else:
         verdict = "bounded"
     out["verdict"] = verdict
+    per = {}
+    limits = coordinate_bands(result, target) if bands is None else bands
+    for name in coordinates(result):
+        per[name] = _coordinate(t, result[name] - target.get(name, 0.0), limits[name])
+    times = [c["settling_time"] for c in per.values()]
+    out["state_settling_time"] = None if None in times else max(times, default=0.0)
+    q2 = per.get("q2", {})
+    out["settling_time_q2"], out["overshoot_q2"] = q2.get("settling_time"), q2.get("overshoot")
+    out["coordinates"] = per
     return out
 
 

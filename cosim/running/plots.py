@@ -16,7 +16,9 @@ STYLE = {"standard": dict(color="tab:blue", ls="--", lw=1.1, zorder=3, label="st
          "adaptive": dict(color="tab:red", ls="-", lw=1.6, alpha=0.75, zorder=2,
                           label="adaptive IDA-PBC"),
          "estimating": dict(color="tab:green", ls="-", lw=1.3, alpha=0.85, zorder=1,
-                            label="inertia-estimating IDA-PBC")}
+                            label="inertia-estimating IDA-PBC"),
+         "rates": dict(color="tab:purple", ls=":", lw=1.2, zorder=3,
+                       label="standard IDA-PBC fed the measured rates")}
 #: The true theta, over both estimates (a converged estimate would hide it otherwise).
 TRUE_THETA = dict(color="k", lw=1.3, ls=(0, (1, 1.5)), zorder=4, label=r"true $\theta$")
 PANELS = (("q1", "$q_1$ [rad]"), ("q2", "$q_2$ [rad]"),

@@ -210,6 +210,7 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
     results, written, mets, status, t0 = {}, {}, {}, "ok", time.perf_counter()
     cosim_s = 0.0
     figures = FigureWorker(fallback=_draw)
+    units = signal_units(scenario.loop, fmus)
     try:
         for run in scenario.runs:
             bar = Progress(f"{scenario.name} {run}") if show_progress else None
@@ -224,14 +225,14 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
                 data, res = simulate(scenario, run, fmus, step, stop, order, progress)
             cosim_s += time.perf_counter() - t1
             results[run], written[run] = data, sample(data, stride)
+            bands = metrics_mod.coordinate_bands(data, scenario.loop.target, units)
             mets[run] = metrics_mod.compute(data, theta, status=res.status,
-                                            target=scenario.loop.target)
+                                            target=scenario.loop.target, bands=bands)
             if res.message:
                 mets[run]["message"] = res.message
             if res.status == "error":
                 status = "error"
         target.mkdir(parents=True, exist_ok=True)
-        units = signal_units(scenario.loop, fmus)
         text = figure_text(scenario)
         figures.submit(text, written, target / f"{scenario.name}.png", theta, units=units)
         if scenario.zoom:
