@@ -52,7 +52,7 @@ METRICS = (
     Metric("settling_time_q2", "time from which q2 stays inside its band; None if never", "s",
            label="q2 settling time"),
     Metric("overshoot_q2", "largest excursion of q2 past its target, of |q2(0) - q2*|; None if "
-           "q2 starts there", "%", label="q2 overshoot"),
+           "q2 starts there", "%"),
     Metric("peak_u", "max |u|", "N.m", label="peak abs(u)", heading="peak|u|", width=8),
     Metric("int_u2", "integral of u^2", "N2.m2.s", label="integral u^2", heading="int u^2"),
     Metric("iae_q1", "integral of |q1|", "rad.s", label="IAE q1", heading="IAE q1", width=8),
