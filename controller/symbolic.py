@@ -39,7 +39,68 @@ def _grad(f, xs):
 
 
 def _is_zero(expr):
+    """True when ``expr`` is identically 0: the exact test of :func:`_trig_polynomial_zero`
+    where it applies, else ``simplify``."""
+    decided = _trig_polynomial_zero(expr)
+    if decided is not None:
+        return decided
     return sp.simplify(sp.expand(expr)) == 0
+
+
+def _trig_polynomial_zero(expr):
+    """True, False, or None (not decided): whether ``expr``, rational in symbols and in the
+    sines and cosines of plain symbols, is identically 0. Each ``sin x``, ``cos x`` becomes a
+    symbol ``S``, ``C``, the expression one fraction, and its numerator, expanded, is reduced
+    modulo ``S^2 + C^2 - 1``: an exact test that needs no gcd (``simplify`` of a law in
+    physical parameters runs for minutes in sympy's multivariate gcds)."""
+    expr = sp.sympify(expr).rewrite(sp.sin, sp.cos) if expr.has(sp.tan) else sp.sympify(expr)
+    trig = expr.atoms(sp.sin, sp.cos)
+    if any(not a.args[0].is_Symbol for a in trig):
+        return None
+    names = sorted({a.args[0] for a in trig}, key=str)
+    S = {x: sp.Dummy(f"S_{x}") for x in names}
+    C = {x: sp.Dummy(f"C_{x}") for x in names}
+    body = expr.xreplace({**{sp.sin(x): S[x] for x in names},
+                          **{sp.cos(x): C[x] for x in names}})
+    if body.atoms(sp.Function) or any(not e.is_Integer for b, e in
+                                       (a.as_base_exp() for a in body.atoms(sp.Pow))):
+        return None
+    num = sp.fraction(sp.together(body))[0]
+    num = sp.expand(num)
+    for x in names:
+        num = sp.rem(num, S[x] ** 2 + C[x] ** 2 - 1, S[x]) if num.has(S[x]) else num
+        num = sp.expand(num)
+    return num == 0
+
+
+def _with_definitions(expr, s):
+    """``expr`` with every derived quantity of ``s`` replaced by its definition (in the
+    parameters alone)."""
+    for sym, definition in reversed(list(s.derived.items()) + list(s.design_derived.items())):
+        expr = expr.xreplace({sym: definition})
+    return expr
+
+
+def _defined(s):
+    """The description ``s`` with the derived quantities in its model and design replaced
+    by their definitions."""
+    def of(x):
+        return x.applyfunc(lambda e: _with_definitions(e, s)) if isinstance(
+            x, sp.MatrixBase) else _with_definitions(sp.sympify(x), s)
+    return dataclasses.replace(s, M=of(s.M), V=of(s.V), G=of(s.G), R=of(s.R),
+                               disturbance=of(s.disturbance), dV=of(s.dV), Md=of(s.Md),
+                               Phi=of(s.Phi), Kv=of(s.Kv))
+
+
+def _vanishes(expr, s):
+    """True when ``expr`` simplifies to 0, as written or with the derived quantities of
+    ``s`` replaced by their definitions (``b = 1/l`` with ``M`` in ``l``: an identity that
+    holds only through a definition)."""
+    if _is_zero(expr):
+        return True
+    to, back = _positive(s)
+    expanded = _with_definitions(expr, s)
+    return expanded != expr and _is_zero(expanded.xreplace(to))
 
 
 @dataclass
@@ -231,8 +292,10 @@ class SymbolicDesign:
         s = self.system
         residual = (self.G_perp * (_grad(s.V, s.q) - s.Md * self.Minv
                                    * _grad(self.Vd, s.q)))[0]
+        to, back = _positive(s)
+        if _trig_polynomial_zero(_with_definitions(residual, s).xreplace(to)):
+            return sp.Integer(0)
         if self.varying:                  # sqrt(L^2) = L for the parameters with rule "> 0"
-            to, back = _positive(s)
             return sp.simplify(residual.xreplace(to)).xreplace(back)
         return sp.simplify(residual)
 
@@ -288,7 +351,8 @@ def design(system):
     """The :class:`SymbolicDesign` of a system description, derived symbolically once per
     description content and designer (kept in the user's cache, :mod:`controller.cache`)."""
     return cache.memoized("design", system, lambda: _derive(system),
-                          lambda d: dataclasses.replace(d, system=system))
+                          lambda d: dataclasses.replace(d, system=dataclasses.replace(
+                              d.system, path=system.path)))
 
 
 def _derive(system):
@@ -361,6 +425,8 @@ def _kinetic(s, Minv, Mdinv, G_perp, J2):
                     - s.Md * Minv * _grad((p_vec.T * Mdinv * p_vec)[0], s.q)
                     + 2 * J2 * Mdinv * p_vec)
     to, back = _positive(s)
+    if _trig_polynomial_zero(_with_definitions(res[0], s).xreplace(to)):
+        return sp.Integer(0)
     return sp.simplify(res[0].xreplace(to)).xreplace(back)
 
 
@@ -372,17 +438,47 @@ def _positive(s):
     return to, {v: k for k, v in to.items()}
 
 
+def _integral_forms(expr, x):
+    """``(label, form)`` of ``expr``, the forms :func:`_integral` hands to sympy in turn:
+    simplified, as given, expanded, as partial fractions in each trigonometric function of
+    ``x`` (a polynomial fraction in ``cos x`` integrates term by term), and rewritten in
+    sines and cosines."""
+    yield "simplified", sp.simplify(expr)
+    yield "as given", expr
+    yield "expanded", sp.expand(expr)
+    for f in sorted({a for a in expr.atoms(sp.cos, sp.sin, sp.tan) if a.has(x)}, key=str):
+        c = sp.Dummy("c")
+        body = expr.xreplace({f: c})
+        if not body.has(x):
+            yield f"partial fractions in {f}", sp.expand(sp.apart(sp.together(body), c)
+                                                         .xreplace({c: f}))
+    yield "rewritten in sin and cos", sp.expand(expr.rewrite(sp.cos))
+
+
 def _integral(expr, x, s, what):
     """An antiderivative of ``expr`` in ``x`` in closed form (parameters with rule "> 0" taken
-    positive), or a :class:`DesignFailure` naming ``what``."""
+    positive): the first of :func:`_integral_forms` whose sympy antiderivative has the
+    integrand as its derivative, or a :class:`DesignFailure` naming ``what``, the integrand
+    and the forms tried."""
     to, back = _positive(s)
-    body = sp.simplify(expr.xreplace(to))
-    out = sp.integrate(body, x)
-    # sympy may return a wrong antiderivative when a sign is unknown (integrate(1/(a + x**2),
-    # x) = 0 for a real a): the derivative is checked
-    if out.has(sp.Integral) or out.has(sp.Piecewise) or not _is_zero(sp.diff(out, x) - body):
+    given = expr.xreplace(to)
+    tried, seen, out = [], set(), None
+    for label, body in _integral_forms(given, x):
+        if body in seen:
+            continue
+        seen.add(body)
+        tried.append(label)
+        candidate = sp.integrate(body, x)
+        # sympy may return a wrong antiderivative when a sign is unknown (integrate(1/(a +
+        # x**2), x) = 0 for a real a): the derivative is checked
+        if not (candidate.has(sp.Integral) or candidate.has(sp.Piecewise)) and \
+                _vanishes(sp.diff(candidate, x) - body, s):
+            out = candidate
+            break
+    if out is None:
         raise DesignFailure(f"{s.path}: {what} cannot be integrated in closed form "
-                            f"(integral of {expr} d{x}; a parameter whose sign decides the "
+                            f"(integral of {expr} d{x}; tried {len(tried)} forms: "
+                            f"{', '.join(tried)}; a parameter whose sign decides the "
                             "antiderivative may need rule = \"> 0\")")
     out = out.xreplace(back)
     # log(X) with X < 0 at q* (sympy's integral of 1/cos is log(sin + 1)/2 - log(sin - 1)/2):
@@ -444,6 +540,11 @@ def _design_varying(s):
     A = ((G_perp * e_r)[0] * s.Md * sp.diff(Minv, qr) * s.Md
          + (G_perp * s.Md * Minv * e_r)[0] * sp.diff(s.Md, qr))
     ode = simp((G_perp * A * G_perp.T)[0])
+    if ode != 0 and _vanishes(ode, s):
+        # Md solves the ODE through the definitions of derived quantities only (b = 1/l with
+        # M in l): the design is derived with every definition written out, so that no step
+        # mixes a derived name with the parameters it stands for
+        return _design_varying(_defined(s))
     if ode != 0:
         raise DesignFailure(
             f"{path}: the kinetic matching equation (2.22a) fails: with M, Md depending on "
@@ -457,11 +558,11 @@ def _design_varying(s):
     j = sp.factor(simp((beta.T * Mdinv * p_vec)[0]))
     J2 = j * S
     kinetic = _kinetic(s, Minv, Mdinv, G_perp, J2)
-    if kinetic != 0:
+    if kinetic != 0 and not _vanishes(kinetic, s):
         raise DesignFailure(f"{path}: the kinetic matching equation (2.22a) does not vanish "
                             f"with J2 = j S, j = {j}: residual {kinetic}")
     lam = (G_perp * s.Md * Minv).T.applyfunc(simp)
-    if _is_zero(lam[r]):
+    if _vanishes(lam[r], s):
         raise DesignFailure(f"{path}: the characteristic direction lambda = (G_perp Md "
                             f"M^-1)^T has lambda_{r + 1} = 0: z = {qs} - integral(lambda_s / "
                             f"lambda_r) d{qr} is undefined")
@@ -500,7 +601,7 @@ def _completed(d, path):
     """``d`` checked against the potential matching (2.22b), with its plant and the
     regressors of its system's uncertainty cases."""
     residual = d.matching_residual()
-    if residual != 0:
+    if residual != 0 and not _vanishes(residual, d.system):
         raise DesignFailure(f"{path}: the derived Vd does not solve (2.22b): residual {residual}")
     _plant(d)
     for case in d.system.uncertainty:
@@ -571,7 +672,7 @@ def _regressor(d, case):
         phi1, phi2 = T * s.Md * dM * grad_Hd_q, zero
     diff = phi1 - phi2
     unmatched = sp.simplify(diff[m])
-    if unmatched != 0:
+    if unmatched != 0 and not _vanishes(unmatched, s):
         raise DesignFailure(f"{where}: the unmatched part (3.25) [0 I_r](phi1 - phi2) = "
                             f"{unmatched} is not zero: Proposition 3.2 does not apply")
     Phi = sp.Matrix([sp.diff(diff[i], theta) for i in range(m)])
