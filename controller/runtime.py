@@ -23,8 +23,8 @@ import sympy as sp
 from . import codegen
 from .codegen.c import _c_str, c_model
 
-#: Units an FMU variable may carry (those with a definition in fmu_src/fmu_common.py).
-from fmu_src.fmu_common import UNITS  # noqa: E402
+#: Units an FMU variable may carry: those composed of fmu_src.fmu_common.UNITS.
+from fmu_src.fmu_common import base_units  # noqa: E402
 
 
 #: The project's root: the generated files name a description inside it by relative path.
@@ -114,11 +114,14 @@ def _principal_minors(matrix):
 
 
 def _unit(unit, where):
+    """``unit`` when the FMUs can declare it (:func:`fmu_src.fmu_common.base_units`), None
+    for none, else a :class:`CodegenError` naming ``where``."""
     if unit in (None, ""):
         return None
-    if unit not in UNITS:
-        raise codegen.CodegenError(f"{where}: unit {unit!r} has no definition (known: "
-                                   f"{', '.join(sorted(UNITS))})")
+    try:
+        base_units(unit)
+    except ValueError as err:
+        raise codegen.CodegenError(f"{where}: {err}") from None
     return unit
 
 

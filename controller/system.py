@@ -25,6 +25,7 @@ import tomllib
 from fmu_src.adaptive_law import INPUT_COORDINATES, U
 from fmu_src.adaptive_law import OUTPUTS as CONTROLLER_OUTPUTS
 from fmu_src.adaptive_law import PARAMETERS as CONTROLLER_PARAMETERS
+from fmu_src.fmu_common import base_units
 
 try:                                   # sympy: the extra [design]; without it this module
     import sympy as sp                 # still gives DescriptionError and a clear message
@@ -226,9 +227,16 @@ class _Reader:
             if rule not in ("",) + RULES:
                 self.fail(f"[{where}] {name}: rule {rule!r} must be one of "
                           f"{', '.join(repr(x) for x in RULES)}")
-            out[name] = Quantity(name, self.symbol(name, f"[{where}]"), float(value),
-                                 str(spec.get("unit", "1")), str(spec.get("description", "")),
-                                 rule)
+            unit = spec.get("unit", "1")
+            if not isinstance(unit, str):
+                self.fail(f"[{where}] {name}: unit {unit!r} must be a string")
+            if unit:
+                try:                    # the check the FMUs' unit definitions make
+                    base_units(unit)
+                except ValueError as err:
+                    self.fail(f"[{where}] {name}: {err}")
+            out[name] = Quantity(name, self.symbol(name, f"[{where}]"), float(value), unit,
+                                 str(spec.get("description", "")), rule)
         return out
 
     def derived(self, table, where):

@@ -87,9 +87,10 @@ def _cmd_design(args):
 
     if args.out:
         _check_out(args.out, file=True)
+    overrides = _assignments(args.set)
     try:
         d = symbolic.design(descriptions.load(args.system))
-        text = design_report.report(d, latex=args.latex)
+        text = design_report.report(d, latex=args.latex, overrides=overrides)
     except (system.DescriptionError, symbolic.DesignFailure) as err:
         raise UsageError(str(err)) from None
     if args.out:
@@ -100,6 +101,23 @@ def _cmd_design(args):
     else:
         print(text)
     return 0
+
+
+def _assignments(pairs):
+    """``{name: float}`` of ``--set NAME=VALUE`` options (a :class:`UsageError` naming a
+    malformed one; unknown names are the design's to refuse)."""
+    out = {}
+    for pair in pairs or ():
+        name, sep, text = pair.partition("=")
+        try:
+            value = float(text)
+        except ValueError:
+            value = None
+        if not sep or not name.strip() or value is None or value != value:
+            raise UsageError(f"--set {pair}: expected NAME=VALUE with a number, for example "
+                             "--set Kv=20")
+        out[name.strip()] = value
+    return out
 
 
 def _cmd_generate(args):
@@ -352,6 +370,9 @@ def parser():
     de.add_argument("system", help="system name (cosim/systems/NAME.toml) or path to a .toml")
     de.add_argument("--latex", action="store_true", help="formulas in LaTeX (default: text)")
     de.add_argument("--out", help="write the markdown report to this file")
+    de.add_argument("--set", action="append", metavar="NAME=VALUE",
+                    help="a parameter's or gain's value instead of the description's (the "
+                    "checks and eigenvalues are then those of these values); repeatable")
     de.set_defaults(func=_cmd_design)
     ge = sub.add_parser("generate", help="write a system's generated runtime modules and FMU "
                         "scripts (idapbc build --system does this itself)")

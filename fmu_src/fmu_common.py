@@ -9,34 +9,87 @@ on their package's slave class and supply the version-specific parts: ``_KINDS``
 import functools
 import math
 import os
+import re
 from xml.etree import ElementTree
 
-#: SI base-unit exponents of every unit used by the FMUs (UnitDefinitions, FMI 2.0 and 3.0).
+#: The units a unit may be composed of, with their SI base exponents (UnitDefinitions of
+#: FMI 2.0 and 3.0): products with ".", quotients with "/", integer powers written after
+#: the name ("m2", "s-1"), parentheses, and "1" (dimensionless): "N.m.s/rad", "1/(kg.m2)".
 UNITS = {
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "1/s": {"s": -1},
-    "s": {"s": 1},
     "kg": {"kg": 1},
     "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "kg.m": {"kg": 1, "m": 1},
-    "kg.m/s": {"kg": 1, "m": 1, "s": -1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "1/kg": {"kg": -1},
-    "1/(kg.m)": {"kg": -1, "m": -1},
-    "1/(kg.m2)": {"kg": -1, "m": -2},
+    "s": {"s": 1},
+    "rad": {"rad": 1},
     "N": {"kg": 1, "m": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
     "J": {"kg": 1, "m": 2, "s": -2},
-    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
-    "J/rad2": {"kg": 1, "m": 2, "s": -2, "rad": -2},
-    "N.m.s": {"kg": 1, "m": 2, "s": -1},
-    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-    "1": {},
+    "W": {"kg": 1, "m": 2, "s": -3},
 }
+_UNIT_TOKEN = re.compile(r"\s*(?:([A-Za-z]+)([+-]?[0-9]+)?|(1)(?![0-9])|([./()]))")
+
+
+def base_units(unit):
+    """``{base: exponent}`` of ``unit`` (composed of :data:`UNITS`), zeros left out, the
+    bases in the order they first appear; ``ValueError`` naming the part not understood."""
+    tokens, pos = [], 0
+    while pos < len(unit):
+        match = _UNIT_TOKEN.match(unit, pos)
+        if not match or match.end() == pos:
+            raise ValueError(f"unit {unit!r}: cannot read {unit[pos:]!r}")
+        name, power, one, op = match.groups()
+        if name is not None and name not in UNITS:
+            raise ValueError(f"unit {unit!r}: {name!r} is not one of {', '.join(UNITS)}")
+        tokens.append((name, int(power or 1)) if name else (one or op))
+        pos = match.end()
+    exponents, rest = _unit_quotient(tokens, unit)
+    if rest:
+        raise ValueError(f"unit {unit!r}: unexpected {_unit_text(rest[0])!r}")
+    return {b: e for b, e in exponents.items() if e}
+
+
+def _unit_quotient(tokens, unit):
+    """``(exponents, remaining tokens)`` of a product, divided by the products after '/'."""
+    total, tokens = _unit_product(tokens, unit)
+    while tokens and tokens[0] == "/":
+        divisor, tokens = _unit_product(tokens[1:], unit)
+        total = _unit_sum(total, {b: -e for b, e in divisor.items()})
+    return total, tokens
+
+
+def _unit_text(token):
+    return f"{token[0]}{token[1] if token[1] != 1 else ''}" if isinstance(token, tuple) \
+        else token
+
+
+def _unit_sum(a, b):
+    """The exponents of a product, the bases in the order they first appear."""
+    out = dict(a)
+    for base, e in b.items():
+        out[base] = out.get(base, 0) + e
+    return out
+
+
+def _unit_product(tokens, unit):
+    total = {}
+    while True:
+        if not tokens:
+            raise ValueError(f"unit {unit!r}: a factor is missing at the end")
+        head, tokens = tokens[0], tokens[1:]
+        if head == "(":
+            factor, tokens = _unit_quotient(tokens, unit)
+            if not tokens or tokens[0] != ")":
+                raise ValueError(f"unit {unit!r}: a parenthesis is not closed")
+            tokens = tokens[1:]
+        elif head == "1":
+            factor = {}
+        elif isinstance(head, tuple):
+            factor = {b: e * head[1] for b, e in UNITS[head[0]].items()}
+        else:
+            raise ValueError(f"unit {unit!r}: unexpected {_unit_text(head)!r}")
+        total = _unit_sum(total, factor)
+        if not tokens or tokens[0] != ".":
+            return total, tokens
+        tokens = tokens[1:]
+
 
 #: Largest state magnitude a plant accepts (sum of |x_i|); beyond it the run has blown up.
 MAX_STATE = 1e8
@@ -511,8 +564,11 @@ class SlaveLogic:
         return sorted({v.unit for v in self.vars.values() if getattr(v, "unit", None)})
 
     def _check_unit(self, name, unit):
-        if unit is not None and unit not in UNITS:
-            raise ValueError(f"unit {unit!r} of {name} has no definition")
+        if unit is not None:
+            try:
+                base_units(unit)
+            except ValueError as err:
+                raise ValueError(f"{err} (the unit of {name})") from None
 
 
 class AdaptiveLawState:

@@ -13,7 +13,7 @@ from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, F
                        Fmi2Variability, Integer, Real as _Real, String)
 from pythonfmu.enums import Fmi2Status
 
-from fmu_common import UNITS, SlaveLogic, checked_get, checked_set, finalize_at_exit
+from fmu_common import base_units, SlaveLogic, checked_get, checked_set, finalize_at_exit
 
 #: References given back to the slave modules' namespaces (see _hold_module_namespace).
 _NAMESPACE_REFS = []
@@ -103,7 +103,7 @@ class Fmi2Slave(SlaveLogic, _Base):
             defs = Element("UnitDefinitions")
             for name in used:
                 unit = SubElement(defs, "Unit", name=name)
-                SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+                SubElement(unit, "BaseUnit", {k: str(e) for k, e in base_units(name).items()})
             children = list(root)
             index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
             root.insert(index, defs)

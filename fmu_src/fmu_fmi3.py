@@ -15,7 +15,7 @@ from pythonfmu3 import (Boolean, DefaultExperiment, Enumeration, Fmi3Causality, 
                         Fmi3Slave as _Base, Fmi3Status, Fmi3Variability, Float64, Int32, Int64,
                         String, UInt64, Unit)
 
-from fmu_common import METADATA, UNITS, SlaveLogic, checked_get, checked_set, finalize_at_exit
+from fmu_common import METADATA, base_units, SlaveLogic, checked_get, checked_set, finalize_at_exit
 
 _KINDS = {"real": Float64, "integer": Int32, "boolean": Boolean}
 
@@ -62,7 +62,7 @@ class Fmi3Slave(SlaveLogic, _Base):
         self.start_experiment(start_time)
 
     def to_xml(self, model_options=dict()):
-        self.register_units([Unit(name, **UNITS[name]) for name in self.used_units()])
+        self.register_units([Unit(name, **base_units(name)) for name in self.used_units()])
         root = super().to_xml(model_options)
         # output dependencies: on the inputs (direct feedthrough) or on none of them
         inputs = [str(v.value_reference) for v in self.vars.values()

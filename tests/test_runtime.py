@@ -65,10 +65,11 @@ def test_every_generated_file_starts_with_the_banner():
 def test_an_unknown_unit_is_refused_with_the_known_ones():
     assert runtime._unit("", "[parameters] x") is None and runtime._unit(None, "w") is None
     assert runtime._unit("N.m", "[parameters] x") == "N.m"
+    assert runtime._unit("N/m", "[parameters] x") == "N/m"        # composed: accepted
     with pytest.raises(codegen.CodegenError) as err:
         runtime._unit("furlong", "[parameters] x")
-    assert str(err.value) == (f"[parameters] x: unit 'furlong' has no definition (known: "
-                              f"{', '.join(sorted(UNITS))})")
+    assert str(err.value) == (f"[parameters] x: unit 'furlong': 'furlong' is not one of "
+                              f"{', '.join(UNITS)}")
 
 
 @pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="no C compiler")

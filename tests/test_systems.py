@@ -401,18 +401,14 @@ def test_misspelt_keys_and_clashing_names_are_refused(changes, words):
 @pytest.mark.parametrize("key, where", [("parameters.J_l.unit", "[parameters] J_l"),
                                         ("design.gains.kappa.unit", "[design.gains] kappa")])
 def test_an_unknown_unit_is_named_where_it_is_written(key, where):
-    """The generators refuse a unit the FMUs cannot declare, naming the table and name."""
-    from controller import codegen, runtime
+    """The loader refuses a unit the FMUs cannot declare, naming the table and name, before
+    any design (the check the FMUs' unit definitions make)."""
     from fmu_src.fmu_common import UNITS
 
-    d = symbolic.design(system.from_dict(_fj(**{key: "furlong"}), "<unit>"))
-    builds = [runtime.controller_module]          # a parameter: both models (J_l is in both)
-    builds += [runtime.plant_module] if where.startswith("[parameters]") else []
-    for build in builds:
-        with pytest.raises(codegen.CodegenError) as err:
-            build(d)
-        assert str(err.value) == (f"{where}: unit 'furlong' has no definition (known: "
-                                  f"{', '.join(sorted(UNITS))})")
+    with pytest.raises(system.DescriptionError) as err:
+        system.from_dict(_fj(**{key: "furlong"}), "<unit>")
+    assert str(err.value) == (f"<unit>: {where}: unit 'furlong': 'furlong' is not one of "
+                              f"{', '.join(UNITS)}")
 
 
 def test_a_matched_potential_perturbation_gets_the_regressor_of_3_27():

@@ -135,6 +135,10 @@ def report(d, latex=False, overrides=None):
     lines = [f"# IDA-PBC design: {s.title or s.name} (`{s.name}`)", ""]
     if s.source:
         lines += [f"Source: {s.source}. Description: `{s.path}`.", ""]
+    if overrides:
+        lines += ["Set instead of the description's values (every number below, \"at the "
+                  "description's values\" included, is at these): "
+                  + ", ".join(f"{k} = {float(x):g}" for k, x in overrides.items()) + ".", ""]
     lines += ["## Model", "",
               f"- coordinates q = {f(sp.Matrix(s.q).T)}, p = M qdot = {f(sp.Matrix(s.p).T)}; "
               f"target q* = {list(s.equilibrium)}",
