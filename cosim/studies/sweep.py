@@ -206,9 +206,10 @@ def settle_event(settle, point, stop, step):
     [s], or None.
 
     ``settle``: ``{"component", "hd", "theta_hat", "hd_min", "theta", "K", "w_level",
-    "theta_low", "theta_high", "q1_key", "q1_eq", "s_ref", "b_ref"}``. The state-part level is ``s_ref (b / b_ref)^2``,
-    ``b`` the settling band of the point's start (``metrics.BAND |q1(0) - q1*|``, 1e-4 rad
-    at ``q1(0) = q1*``) and ``s_ref`` the lowest ``Hd - Hd_min`` at ``|q1 - q1*| = b_ref``:
+    "theta_low", "theta_high", "q1_key", "q1_eq", "s_ref", "b_ref"}``. The state-part level
+    is ``s_ref (b / b_ref)^2``, ``b`` the settling band of the point's start (``metrics.BAND
+    |q1(0) - q1*|``, 1e-4 rad at ``q1(0) = q1*``) and ``s_ref`` the lowest ``Hd - Hd_min`` at
+    ``|q1 - q1*| = b_ref``:
     for ``b <= b_ref`` and a well whose ``(Hd - Hd_min) / dq1^2`` falls with ``dq1`` (the
     IWIP's ``-a (1 - cos q1)``) it is below the lowest ``Hd - Hd_min`` on the band's edge.
     The event may end the run only before the last ``metrics.TAIL`` of it (the window of its
