@@ -449,7 +449,7 @@ def _integral_forms(expr, x):
     for f in sorted({a for a in expr.atoms(sp.cos, sp.sin, sp.tan) if a.has(x)}, key=str):
         c = sp.Dummy("c")
         body = expr.xreplace({f: c})
-        if not body.has(x):
+        if not body.has(x) and body.is_rational_function(c):
             yield f"partial fractions in {f}", sp.expand(sp.apart(sp.together(body), c)
                                                          .xreplace({c: f}))
     yield "rewritten in sin and cos", sp.expand(expr.rewrite(sp.cos))

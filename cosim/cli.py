@@ -292,6 +292,16 @@ def _cmd_report(args):
 def _cmd_bench(args):
     from cosim.studies.bench import main as bench_main
 
+    if args.designs:
+        _require("the designer needs sympy", ("sympy",), "design")
+        from cosim.studies.design_bench import run_design_benchmark
+
+        _check_out(args.out)
+        try:
+            run_design_benchmark(args.out, log=lambda line: print(line, flush=True))
+        except RuntimeError as err:
+            raise UsageError(str(err)) from None
+        return 0
     if not args.stop > 0 or args.repeat < 1:
         raise UsageError("--stop must be > 0 and --repeat >= 1")
     _check_out(args.out)
@@ -434,6 +444,8 @@ def parser():
     be.add_argument("--stop", type=float, default=60.0, help="simulated time [s] (60)")
     be.add_argument("--repeat", type=int, default=5, help="best of N interleaved runs (5)")
     be.add_argument("--no-accuracy", action="store_true", help="skip the step-size study")
+    be.add_argument("--designs", action="store_true", help="instead: the cold and warm "
+                    "times of idapbc design for every shipped description (designs.json)")
     be.set_defaults(func=_cmd_bench)
     sw = sub.add_parser("sweep", parents=[fmu_dir, runtime],
                         help="parameter sweep or Monte Carlo on dask.distributed")
