@@ -57,7 +57,7 @@ def test_the_fmus_own_parameters_are_scenario_parameters(tmp_path, fmus):
     ("[controller]\nphi = 1.5\n", "[controller] phi = 1.5 must be an integer"),
     ("[controller]\ninput_coordinates = true\n", "input_coordinates = True must be an integer"),
     ("[controller]\nadaptive = true\n", "[controller] adaptive is set by each run (standard, "
-                                         "adaptive, estimating); remove it"),
+                                         "adaptive, estimating, rates); remove it"),
     ("[plant]\nr2 = true\n", "[plant] r2 = True must be a number"),
     ("[plant]\ndM11 = 1.0\n[uncertainty]\nD11 = 15.0\n", "either [uncertainty] D11 or [plant] dM11"),
 ])
@@ -73,7 +73,7 @@ def test_bad_parameters_name_file_and_culprit(tmp_path, fmus, text, words):
     ("[wheel]\nr2 = 1.0\n", "unknown key(s) wheel"),
     ('system = "cartpole"\n', "unknown closed loop 'cartpole'"),
     ("[experiment]\nstep = -1e-3\n", "[experiment] step = -0.001 must be > 0"),
-    ('runs = ["fast"]\n', "runs must be a list of adaptive, estimating, standard"),
+    ('runs = ["fast"]\n', "runs must be a list of adaptive, estimating, rates, standard"),
 ])
 def test_bad_scenario_structure_names_the_file(tmp_path, text, words):
     with pytest.raises(scenarios.ScenarioError) as err:
