@@ -1,7 +1,30 @@
 """Shared fixtures: the FMUs are built once per test session into a temporary directory."""
+from pathlib import Path
+
 import pytest
 
 from cosim.fmus.build import build_fmus
+from tests import tiers
+
+
+def pytest_configure(config):
+    for name in tiers.MARKERS:
+        config.addinivalue_line("markers", f"{name}: see tests/tiers.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Each test gets its module's tier and its markers (tests/tiers.py); a module without
+    a tier, or a unit-tier test that builds FMUs, stops the collection."""
+    for item in items:
+        module = Path(str(item.fspath)).stem
+        if tiers.tier_of(module) is None:
+            raise pytest.UsageError(f"{module}.py has no tier: add it to tests/tiers.py")
+        if tiers.tier_of(module) == "unit" and tiers.FMU_FIXTURES & set(item.fixturenames):
+            raise pytest.UsageError(f"{item.nodeid} builds FMUs (fixtures "
+                                    f"{sorted(tiers.FMU_FIXTURES & set(item.fixturenames))})"
+                                    ": its module is not of the unit tier (tests/tiers.py)")
+        for name in tiers.markers_of(module, item.nodeid, item.fixturenames):
+            item.add_marker(name)
 
 
 @pytest.fixture(scope="session", autouse=True)
