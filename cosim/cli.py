@@ -367,19 +367,23 @@ def parser():
                          help="python (pythonfmu, default) or native (C; needs CMake and a "
                          "C compiler)")
     fmu_dir = argparse.ArgumentParser(add_help=False)
-    fmu_dir.add_argument("--fmu-dir", help="where the FMUs are built (dist/fmu, dist/fmu3 for "
-                         "--fmi 3, dist/native, dist/native3 for --runtime native)")
+    fmu_dir.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (dist/fmu, "
+                         "dist/fmu3 for --fmi 3, dist/native, dist/native3 for --runtime "
+                         "native)")
     b = sub.add_parser("build", parents=[fmi, runtime],
-                       help="build a closed loop's FMUs (the IWIP's by default)")
+                       help="build a closed loop's FMUs (the IWIP's IWIPPlant.fmu and "
+                       "AdaptiveIDAPBC.fmu by default) in dist/fmu, dist/fmu3, dist/native or "
+                       "dist/native3")
     b.add_argument("--system", help="a system description (cosim/systems/NAME.toml or a "
                    "path): its generated plant and controller FMUs")
-    b.add_argument("--out", help="output directory (dist/fmu, dist/fmu3 for --fmi 3, "
-                   "dist/native for --runtime native)")
+    b.add_argument("--out", metavar="DIR", help="output directory (dist/fmu, dist/fmu3 for "
+                   "--fmi 3, dist/native for --runtime native)")
     b.set_defaults(func=_cmd_build)
-    de = sub.add_parser("design", help="derive the IDA-PBC design of a system description")
+    de = sub.add_parser("design", help="derive the IDA-PBC design of a system description "
+                        "(with --set, its checks and eigenvalues at other values)")
     de.add_argument("system", help="system name (cosim/systems/NAME.toml) or path to a .toml")
     de.add_argument("--latex", action="store_true", help="formulas in LaTeX (default: text)")
-    de.add_argument("--out", help="write the markdown report to this file")
+    de.add_argument("--out", metavar="FILE", help="write the markdown report to this file")
     de.add_argument("--set", action="append", metavar="NAME=VALUE",
                     help="a parameter's or gain's value instead of the description's (the "
                     "checks and eigenvalues are then those of these values); repeatable")
@@ -387,8 +391,8 @@ def parser():
     ge = sub.add_parser("generate", help="write a system's generated runtime modules and FMU "
                         "scripts (idapbc build --system does this itself)")
     ge.add_argument("system", help="system name (cosim/systems/NAME.toml) or path to a .toml")
-    ge.add_argument("--out", help="directory that gets NAME/ (dist/generated; the IWIP's "
-                    "committed copy: fmu_src/generated)")
+    ge.add_argument("--out", metavar="DIR", help="directory that gets NAME/ (dist/generated; "
+                    "the IWIP's committed copy: fmu_src/generated)")
     ge.set_defaults(func=_cmd_generate)
     certificate = argparse.ArgumentParser(add_help=False)     # what tune and roa share
     certificate.add_argument("scenario", help="scenario name or TOML path")
@@ -402,15 +406,17 @@ def parser():
     ro = sub.add_parser("roa", parents=[certificate, fmu_dir],
                         help="certified region of attraction and a Monte Carlo of "
                         "initial states through the FMUs (dask)")
-    ro.add_argument("--samples", type=int, default=2000, help="initial states (2000)")
-    ro.add_argument("--seed", type=int, default=1, help="random seed (1)")
-    ro.add_argument("--stop", type=float, default=ROA_STOP,
+    ro.add_argument("--samples", type=int, default=2000, metavar="N",
+                    help="initial states (2000)")
+    ro.add_argument("--seed", type=int, default=1, metavar="N", help="random seed (1)")
+    ro.add_argument("--stop", type=float, default=ROA_STOP, metavar="T",
                     help=f"simulated time per run [s] ({ROA_STOP:g}: long enough that the slow "
                     "wheel mode of the shipped map's certified starts has settled)")
-    ro.add_argument("--workers", type=int, help="LocalCluster processes (one per core)")
+    ro.add_argument("--workers", type=int, metavar="N",
+                    help="LocalCluster processes (one per core)")
     ro.add_argument("--runtime", choices=RUNTIMES, default="native",
                     help="FMUs to run: native (default) or python")
-    ro.add_argument("--out", help="output directory (results/roa/SCENARIO)")
+    ro.add_argument("--out", metavar="DIR", help="output directory (results/roa/SCENARIO)")
     ro.add_argument("--full-horizon", action="store_true",
                     help="run every simulation to --stop (by default a run ends once it "
                     "falls or settles in the certified set)")
@@ -420,9 +426,11 @@ def parser():
     r = sub.add_parser("run", parents=[fmi, fmu_dir, runtime],
                        help="run a scenario with the standard and adaptive controller")
     r.add_argument("scenario", help="scenario name (see 'idapbc list') or path to a .toml file")
-    r.add_argument("--out", default="results", help="output directory (results)")
-    r.add_argument("--step", type=float, help="communication step [s] (scenario's default)")
-    r.add_argument("--stop", type=float, help="stop time [s] (scenario's default)")
+    r.add_argument("--out", default="results", metavar="DIR",
+                   help="output directory (results)")
+    r.add_argument("--step", type=float, metavar="H",
+                   help="communication step [s] (scenario's default)")
+    r.add_argument("--stop", type=float, metavar="T", help="stop time [s] (scenario's default)")
     r.add_argument("--output-interval", type=float, metavar="T",
                    help="time between rows of the CSVs and figures [s], a multiple of the "
                    "step (default: the scenario's, else about 10000 rows); metrics use "
@@ -431,18 +439,25 @@ def parser():
                    help="coupling order (gauss-seidel)")
     r.set_defaults(func=_cmd_run)
     rep = sub.add_parser("report", parents=[fmu_dir],
-                         help="run every scenario and write the reproduction report")
-    rep.add_argument("--out", help=f"report file ({FULL_REPORT}; with --only: "
+                         help=f"run every scenario and write the reproduction report "
+                         f"({FULL_REPORT}; with --only, RESULTS/{PARTIAL_REPORT})")
+    rep.add_argument("--out", metavar="FILE", help=f"report file ({FULL_REPORT}; with --only: "
                      f"RESULTS/{PARTIAL_REPORT}, so a partial report never replaces the full one)")
-    rep.add_argument("--results", default="results", help="where the runs are written")
-    rep.add_argument("--only", help="comma-separated scenario names (default: all); the report "
-                     f"then goes to RESULTS/{PARTIAL_REPORT} unless --out is given")
+    rep.add_argument("--results", default="results", metavar="DIR",
+                     help="where the runs are written")
+    rep.add_argument("--only", metavar="sim1,sim2", help="comma-separated scenario names "
+                     f"(default: all); the report then goes to RESULTS/{PARTIAL_REPORT} unless "
+                     "--out is given")
     rep.set_defaults(func=_cmd_report)
     be = sub.add_parser("bench", parents=[fmu_dir],
-                        help="cost per step against the FMI floor; accuracy against h")
-    be.add_argument("--out", default="results/bench", help="output directory (results/bench)")
-    be.add_argument("--stop", type=float, default=60.0, help="simulated time [s] (60)")
-    be.add_argument("--repeat", type=int, default=5, help="best of N interleaved runs (5)")
+                        help="cost per step against the FMI floor; accuracy against h "
+                        "(--designs: the cold and warm times of idapbc design)")
+    be.add_argument("--out", default="results/bench", metavar="DIR",
+                    help="output directory (results/bench)")
+    be.add_argument("--stop", type=float, default=60.0, metavar="T",
+                    help="simulated time [s] (60)")
+    be.add_argument("--repeat", type=int, default=5, metavar="N",
+                    help="best of N interleaved runs (5)")
     be.add_argument("--no-accuracy", action="store_true", help="skip the step-size study")
     be.add_argument("--designs", action="store_true", help="instead: the cold and warm "
                     "times of idapbc design for every shipped description (designs.json)")
@@ -450,14 +465,16 @@ def parser():
     sw = sub.add_parser("sweep", parents=[fmu_dir, runtime],
                         help="parameter sweep or Monte Carlo on dask.distributed")
     sw.add_argument("spec", help="sweep spec name (cosim/sweeps/NAME.toml) or TOML path")
-    sw.add_argument("--scheduler", help="address of an existing dask scheduler")
-    sw.add_argument("--workers", type=int, help="LocalCluster processes (default: one per core)")
-    sw.add_argument("--out", help="output directory (results/sweeps/NAME)")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="address of an existing dask scheduler")
+    sw.add_argument("--workers", type=int, metavar="N",
+                    help="LocalCluster processes (default: one per core)")
+    sw.add_argument("--out", metavar="DIR", help="output directory (results/sweeps/NAME)")
     sw.set_defaults(func=_cmd_sweep)
     ex = sub.add_parser("export-ssp", parents=[fmi, fmu_dir, runtime],
                         help="the closed loop of a scenario as an SSP 1.0 package")
     ex.add_argument("scenario", help="scenario name or TOML path")
-    ex.add_argument("--out", required=True, help="the .ssp file to write")
+    ex.add_argument("--out", required=True, metavar="FILE.ssp", help="the .ssp file to write")
     ex.add_argument("--run", choices=("standard", "adaptive"), default="adaptive",
                     help="controller configuration in the parameter set (adaptive)")
     ex.set_defaults(func=_cmd_export_ssp)
