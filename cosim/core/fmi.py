@@ -26,8 +26,9 @@ def file_version(path):
 
 
 def model_description(path):
-    """fmpy's model description of an FMU file, read once per file version in a process
-    (the master, the closed loop's interface and the figures' units share it)."""
+    """fmpy's model description of an FMU file, read once per file version in a process:
+    the one cache of them (the master's loading, the closed loop's interface, the external
+    engines, the figures' units and the tests' FMU helper share it)."""
     key = file_version(path)
     if key not in _DESCRIPTIONS:
         _DESCRIPTIONS[key] = read_model_description(key[0])

@@ -71,21 +71,13 @@ class Variable:
         raise LoopError(f"{where} = {value!r} must be {fmi.KIND[self.type]}")
 
 
-_INTERFACES = {}
-
-
 def read_interface(path):
-    """``{name: Variable}`` of the parameters and inputs of an FMU file (cached per version)."""
-    key = fmi.file_version(path)
-    if key not in _INTERFACES:
-        md = fmi.model_description(path)
-        out = {}
-        for v in md.modelVariables:
-            if v.causality in ("parameter", "input"):
-                out[v.name] = Variable(v.name, fmi.value_type(v), v.causality, fmi.typed_start(v),
-                                       v.unit or "", v.description or "")
-        _INTERFACES[key] = out
-    return _INTERFACES[key]
+    """``{name: Variable}`` of the parameters and inputs of an FMU file (from its model
+    description, read once per file version: :func:`cosim.core.fmi.model_description`)."""
+    return {v.name: Variable(v.name, fmi.value_type(v), v.causality, fmi.typed_start(v),
+                             v.unit or "", v.description or "")
+            for v in fmi.model_description(path).modelVariables
+            if v.causality in ("parameter", "input")}
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import systems
+from cosim.core.fmi import model_description
 
 
 def unavailable_reason(engine):
@@ -40,9 +41,7 @@ def available(engine):
 
 def _model_variables(fmus, loop):
     """``{component: {name: fmpy model variable}}`` of the closed loop's FMUs."""
-    from fmpy import read_model_description
-
-    return {comp: {v.name: v for v in read_model_description(str(path)).modelVariables}
+    return {comp: {v.name: v for v in model_description(path).modelVariables}
             for comp, path in loop.component_fmus(fmus).items()}
 
 
@@ -240,7 +239,6 @@ def container_fmu(scenario, run, fmus, out, step=None):
     order of the loop's connections (Gauss-Seidel). Returns ``out``."""
 
     import attrs
-    import fmpy
     from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Component, Configuration, Connection
     from fmpy.model_description import (
@@ -255,7 +253,7 @@ def container_fmu(scenario, run, fmus, out, step=None):
     loop = scenario.loop
     step = scenario.step if step is None else step
     comps = {name: Component(name=name, filename=Path(fmus[model]),
-                             modelDescription=fmpy.read_model_description(str(fmus[model])))
+                             modelDescription=model_description(fmus[model]))
              for name, model in loop.components.items()}
     var = {name: {v.name: v for v in c.modelDescription.modelVariables}
            for name, c in comps.items()}
