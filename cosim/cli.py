@@ -520,7 +520,7 @@ def main(argv=None):
 
 def run(argv=None):
     """The ``idapbc`` command: :func:`main`, its result the exit code, and a normal exit
-    (the abort at exit after pythonfmu FMUs is gone: cosim.core.master, _PYTHONFMU_LIVE)."""
+    (the abort at exit after pythonfmu FMUs is gone: cosim.core.loading)."""
     sys.exit(main(argv))
 
 

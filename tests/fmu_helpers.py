@@ -1,12 +1,9 @@
 """One FMU instance through fmpy's low-level API, for tests that drive FMI calls by hand."""
-from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.simulation import apply_start_values
 
-from cosim.core.master import release
-
-_EXTRACTED = {}
+from cosim.core.loading import counted, load_fmu, release
 
 
 class Fmi3AsFmi2:
@@ -56,11 +53,9 @@ def open_fmu(path, name="probe", parameters=None, initialize=True):
     """``(fmu, vr)``: an instantiated FMU with ``parameters`` applied by name (fmpy's
     apply_start_values) and, if ``initialize``, initialisation done. ``vr`` maps names to
     value references. An FMI 3.0 FMU comes wrapped in :class:`Fmi3AsFmi2`. Free it with
-    :func:`cosim.core.master.release`."""
-    path = str(path)
-    if path not in _EXTRACTED:
-        _EXTRACTED[path] = (read_model_description(path), extract(path))
-    md, unzipdir = _EXTRACTED[path]
+    :func:`cosim.core.loading.release`. The FMU is unpacked where the master unpacks it
+    (:func:`cosim.core.loading.load_fmu`)."""
+    md, unzipdir = load_fmu(path)
     kwargs = dict(guid=md.guid, unzipDirectory=unzipdir,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
     if md.fmiVersion.startswith("3"):
@@ -70,6 +65,7 @@ def open_fmu(path, name="probe", parameters=None, initialize=True):
     else:
         fmu = FMU2Slave(**kwargs)
         fmu.instantiate()
+    counted(fmu)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     if initialize:
         fmu.setupExperiment(startTime=0.0)

@@ -6,7 +6,7 @@ that runs at exit after the C++ runtime destroyed the static. valgrind shows the
 read in finalizePythonInterpreter on every run; glibc aborts now and then ("corrupted
 double-linked list", exit code 134). The fix calls the exported finalizePythonInterpreter()
 while the process runs: the FMUs' slaves at interpreter exit (fmu_common.finalize_at_exit)
-and the master after the last free and at exit (cosim.core.master). Each host in
+and the master after the last free and at exit (cosim.core.loading). Each host in
 tests/exit_hosts.py runs under ``PYTHONMALLOC=malloc valgrind`` with the suppressions of
 tests/valgrind-python.supp (CPython 3.11's and ld.so's own reports, present without any FMU).
 """

@@ -11,7 +11,7 @@ import zipfile
 import pytest
 from fmpy import read_model_description
 
-from cosim.core.master import release
+from cosim.core.loading import release
 from tests.fmu_helpers import open_fmu
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux",

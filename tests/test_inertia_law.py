@@ -9,7 +9,8 @@ import pytest
 
 from cosim import scenarios
 from cosim import systems as loop_mod
-from cosim.core.master import CoSimulation, MasterError, release
+from cosim.core.loading import release
+from cosim.core.master import CoSimulation, MasterError
 from cosim.running.runner import simulate
 from cosim.studies import inertia
 from fmu_src.adaptive_law import InertiaEstimatingLaw

@@ -10,14 +10,15 @@ import zipfile
 
 import numpy as np
 import pytest
-from fmpy import read_model_description
+from fmpy import calloc, free, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
                        fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE)
 from fmpy.validation import validate_fmu
 
 from cosim import systems as loop_mod
 from cosim import scenarios
-from cosim.core.master import CoSimulation, MasterError, release
+from cosim.core.loading import release
+from cosim.core.master import CoSimulation, MasterError
 from cosim.running.runner import simulate
 from tests.fmu_helpers import open_fmu
 
@@ -194,8 +195,6 @@ def _instance(path):
 
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(log)
-    from cosim.core.master import calloc, free
-
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     fmu.instantiate(callbacks=cb, loggingOn=True)

@@ -1,4 +1,4 @@
-"""The C step loop (cosim.core.native_loop) against the Python loop of cosim.core.master: the
+"""The C step loop (cosim.core.native_loop) against the Python loop (cosim.core.steploop): the
 same FMI calls, so the same results bit for bit (every recorded value, status, message and
 step count), in both master orders and FMI versions, with the stop condition, FMU errors and
 FMUs reset and reused between runs."""
@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from cosim import scenarios
-from cosim.core import master, native_loop
+from cosim.core import bindings, native_loop, steploop
+from cosim.core.pool import pool
 from cosim.core.master import C_LOOP, JACOBI, PYTHON_LOOP, CoSimulation, MasterError
 
 THESIS = [n for n in scenarios.available() if scenarios.load(n).system == "iwip"]
@@ -104,21 +105,21 @@ def test_fmu_errors_give_the_python_loops_status_and_message(native_fmus):
 def test_reused_fmus_give_the_runs_of_fresh_ones(native_fmus, monkeypatch):
     """run(reuse=True): the second and third runs reset the same instances (one pool entry),
     and each result equals a run with freshly instantiated FMUs bit for bit."""
-    monkeypatch.setattr(master, "_POOL", {})
+    pool().clear()
     s = scenarios.load("sim3")
     a = s.loop.cosimulation(s, "adaptive", native_fmus)
     b = dataclasses.replace(a, parameters=copy.deepcopy(a.parameters))
     b.parameters["plant"]["q1_0"] = -0.4
     fresh = [sim.run(3.0, 1e-3).merged() for sim in (a, b)]
     made = []
-    real = master._Component
-    monkeypatch.setattr(master, "_Component", lambda *args: made.append(args) or real(*args))
+    real = bindings.Component
+    monkeypatch.setattr(bindings, "Component", lambda *args: made.append(args) or real(*args))
     reused = [sim.run(3.0, 1e-3, reuse=True).merged() for sim in (a, b, a)]
-    assert len(made) == 2 and len(master._POOL) == 1
+    assert len(made) == 2 and len(pool()) == 1
     assert [r.tobytes() for r in reused] == [f.tobytes() for f in fresh + fresh[:1]]
     assert fresh[0].tobytes() != fresh[1].tobytes()
-    master._free_pool()
-    assert not master._POOL
+    pool().clear()
+    assert not len(pool())
 
 
 def test_the_c_loop_can_run_pythonfmu_fmus_when_asked(fmus):
@@ -126,20 +127,21 @@ def test_the_c_loop_can_run_pythonfmu_fmus_when_asked(fmus):
     s = scenarios.load("sim2")
     sim = s.loop.cosimulation(s, "adaptive", fmus)
     _assert_same(_both(sim, 1.0, 1e-3))
-    comps = {name: master._Component(name, path) for name, path in sim.fmus.items()}
+    comps = {name: bindings.Component(name, path) for name, path in sim.fmus.items()}
     try:
-        assert not sim._c_loop(comps)
-        assert dataclasses.replace(sim, step_loop=C_LOOP)._c_loop(comps)
+        assert not steploop.use_c_loop(sim.step_loop, comps)
+        assert steploop.use_c_loop(C_LOOP, comps)
     finally:
-        master._free(comps)
+        bindings.free_all(comps)
 
 
 def test_without_a_compiler_auto_falls_back_and_c_says_why(native_fmus, monkeypatch):
-    def missing():
-        raise native_loop.NativeLoopUnavailable("the C loop needs CMake: pip install cmake")
+    unavailable = native_loop.NativeLoopUnavailable("the C loop needs CMake: pip install cmake")
+
+    def missing():          # as library(): the same failure on every call
+        raise unavailable
 
     monkeypatch.setattr(native_loop, "library", missing)
-    monkeypatch.setattr(master, "_WARNED", [])
     s = scenarios.load("sim2")
     sim = s.loop.cosimulation(s, "adaptive", native_fmus)
     with pytest.warns(UserWarning, match="needs CMake.*Python step loop runs instead"):

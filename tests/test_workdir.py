@@ -6,7 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cosim.core import master
+from cosim.core import loading
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,10 +38,10 @@ def test_a_newer_fmu_replaces_its_extraction_folder(fmus, tmp_path):
     a newer file version gets a new folder and the stale one is removed."""
     fmu = tmp_path / "IWIPPlant.fmu"
     shutil.copy(fmus["IWIPPlant"], fmu)
-    first = Path(master.load_fmu(fmu)[1])
+    first = Path(loading.load_fmu(fmu)[1])
     assert first.parent == tmp_path and first.name == f".IWIPPlant.{fmu.stat().st_mtime_ns}"
     stat = fmu.stat()
     os.utime(fmu, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))    # a rebuilt FMU
-    second = Path(master.load_fmu(fmu)[1])
+    second = Path(loading.load_fmu(fmu)[1])
     assert second != first and (second / "modelDescription.xml").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == [second.name, "IWIPPlant.fmu"]

@@ -38,7 +38,13 @@ endif()
 
 
 class NativeLoopUnavailable(RuntimeError):
-    """The C loop cannot be compiled or loaded here; the message says what is missing."""
+    """The C loop cannot be compiled or loaded here; the message says what is missing.
+
+    ``announced``: whether the Python loop's fallback has been announced for this failure
+    (:func:`library` finds it once per process and raises it again after).
+    """
+
+    announced = False
 
 
 class lc_component(Structure):
@@ -101,33 +107,44 @@ def _compile(target):
             old.unlink(missing_ok=True)
 
 
-_LIBRARY = []
+_LIBRARY = []     # the library, or the NativeLoopUnavailable of its failure
 
 
 def library():
-    """The compiled C loop (ctypes library), compiled on first use."""
+    """The compiled C loop (ctypes library), compiled on first use; where it cannot be, the
+    same :class:`NativeLoopUnavailable` on every call."""
     if not _LIBRARY:
-        suffix = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
-        target = cache_dir() / f"native_loop-{_digest()}{suffix}"
-        if not target.is_file():
-            try:
-                _compile(target)
-            except OSError as err:
-                raise NativeLoopUnavailable(f"cannot compile the C loop into {target.parent}: "
-                                            f"{err}") from None
         try:
-            lib = ctypes.CDLL(str(target))
-        except OSError as err:
-            raise NativeLoopUnavailable(f"cannot load the C loop {target}: {err}") from None
-        lib.lc_run.restype = c_int
-        lib.lc_run.argtypes = [POINTER(lc_component), c_int, POINTER(lc_link), c_int, c_int,
-                               c_double, c_double, c_long, c_long, c_long, c_int, c_size_t,
-                               c_double, POINTER(lc_settle), POINTER(lc_result)]
-        lib.lc_floor.restype = c_int
-        lib.lc_floor.argtypes = [POINTER(lc_component), c_int, POINTER(lc_link), c_int,
-                                 c_double, c_double, c_long]
-        _LIBRARY.append(lib)
+            _LIBRARY.append(_load())
+        except NativeLoopUnavailable as err:
+            _LIBRARY.append(err)
+    if isinstance(_LIBRARY[0], NativeLoopUnavailable):
+        raise _LIBRARY[0].with_traceback(None)
     return _LIBRARY[0]
+
+
+def _load():
+    """Compile the C loop into the cache if needed and load it."""
+    suffix = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+    target = cache_dir() / f"native_loop-{_digest()}{suffix}"
+    if not target.is_file():
+        try:
+            _compile(target)
+        except OSError as err:
+            raise NativeLoopUnavailable(f"cannot compile the C loop into {target.parent}: "
+                                        f"{err}") from None
+    try:
+        lib = ctypes.CDLL(str(target))
+    except OSError as err:
+        raise NativeLoopUnavailable(f"cannot load the C loop {target}: {err}") from None
+    lib.lc_run.restype = c_int
+    lib.lc_run.argtypes = [POINTER(lc_component), c_int, POINTER(lc_link), c_int, c_int,
+                           c_double, c_double, c_long, c_long, c_long, c_int, c_size_t,
+                           c_double, POINTER(lc_settle), POINTER(lc_result)]
+    lib.lc_floor.restype = c_int
+    lib.lc_floor.argtypes = [POINTER(lc_component), c_int, POINTER(lc_link), c_int,
+                             c_double, c_double, c_long]
+    return lib
 
 
 class Program:
