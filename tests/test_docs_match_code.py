@@ -119,7 +119,7 @@ def test_design_map_names_every_module():
     covered |= {f / "__init__.py" for f in folders}
     missing = sorted(str(m) for m in modules() - covered
                      if not (generated(m) and m.parent in folders))
-    assert missing == [], "add them to docs/design.md section 1"
+    assert not missing, f"not in docs/design.md section 1: {missing}"
 
 
 def test_design_map_names_only_what_exists():
@@ -128,4 +128,4 @@ def test_design_map_names_only_what_exists():
     gone = [str(p) for row in rows.values() for p in row
             if not (ROOT / p).is_file() and not (p.suffix == "" and (ROOT / p).is_dir())]
     gone += [str(p) for p in rows if not (ROOT / p).is_dir()]
-    assert gone == []
+    assert not gone, f"named in docs/design.md section 1, not in the tree: {gone}"
