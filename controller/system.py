@@ -53,7 +53,8 @@ _PARSER_GLOBALS = ({"Integer": sp.Integer, "Float": sp.Float, "Rational": sp.Rat
 _TOP = {"name", "title", "source", "coordinates", "parameters", "derived", "model", "design",
         "uncertainty", "fmus", "measured"}
 _KEYS = {"model": {"M", "V", "G", "R", "inputs", "disturbance", "dV", "rate"},
-         "design": {"Md", "Phi", "Kv", "gains", "derived", "region"},
+         "design": {"Md", "Phi", "Kv", "gains", "derived", "region", "target"},
+         "target": {"poles", "free"},
          "uncertainty": {"kind", "theta", "regressor", "description"},
          "quantity": {"value", "unit", "description", "rule"},
          "fmus": {"plant", "controller"},
@@ -100,6 +101,16 @@ class Uncertainty:
     description: str = ""
 
 
+@dataclass(frozen=True)
+class Target:
+    """``[design.target]``: the closed-loop poles [1/s] of the loop ``u = u_ida`` linearised
+    at ``(q*, 0)`` (``2n``, closed under conjugation) and the gains the designer solves for
+    them (:mod:`controller.tuning`); the gains' values in the description are the start."""
+
+    poles: tuple                    # complex
+    free: tuple                     # names of [design.gains]
+
+
 @dataclass
 class SystemDescription:
     """A parsed description: sympy objects and the metadata of every quantity."""
@@ -135,6 +146,7 @@ class SystemDescription:
     fmu_names: dict = field(default_factory=dict)   # {"plant": ..., "controller": ...}
     measured: tuple = ()             # Measured, empty or one per coordinate
     units: tuple = ()                # unit of each coordinate (COORDINATE_UNITS), "rad" if empty
+    target: Target = None            # [design.target], or None
 
     @property
     def n(self):
@@ -358,6 +370,7 @@ def from_dict(data, path="<system>"):
     Phi = r.expr(design["Phi"], "[design] Phi", {z.name: z for z in zs})
     Kv = r.matrix(design["Kv"], "[design] Kv", (m, m))
     region = _region(r, design.get("region", {}), q)
+    target = _target(r, design.get("target"), n, gains)
     cases = []
     for i, case in enumerate(data.get("uncertainty", [])):
         where = f"[[uncertainty]] {i + 1}"
@@ -386,7 +399,55 @@ def from_dict(data, path="<system>"):
         V=V, G=G, R=R, inputs=inputs, disturbance=disturbance, dV=dV, rate=rate, gains=gains,
         design_derived=design_derived, Md=Md, Phi=Phi, z=zs, Kv=Kv, uncertainty=tuple(cases),
         region=region, t=t, initial=tuple(float(x) for x in initial), fmu_names=dict(fmus),
-        measured=measured, units=tuple(units))
+        measured=measured, units=tuple(units), target=target)
+
+
+def _target(r, table, n, gains):
+    """``[design.target] poles = ["-2+2j", "-2-2j", ...], free = ["kp", ...]``: ``2n`` poles,
+    complex ones in conjugate pairs, and the names of gains of ``[design.gains]``."""
+    if table is None:
+        return None
+    where = "[design.target]"
+    if not isinstance(table, dict):
+        r.fail(f"{where} must be a table {{ poles = [...], free = [...] }}")
+    r.keys(table, _KEYS["target"], where)
+    for key in ("poles", "free"):
+        if key not in table:
+            r.fail(f"{where} needs {key}")
+    poles = table["poles"]
+    if not isinstance(poles, list) or len(poles) != 2 * n:
+        r.fail(f"{where} poles must be a list of 2n = {2 * n} poles (one per state), not "
+               + (f"{len(poles)}" if isinstance(poles, list) else repr(poles)))
+    values = []
+    for i, text in enumerate(poles):
+        value = None
+        if isinstance(text, (int, float)) and not isinstance(text, bool):
+            value = complex(text)
+        elif isinstance(text, str):
+            try:
+                value = complex(text.replace(" ", ""))
+            except ValueError:
+                pass
+        if value is None:
+            r.fail(f"{where} poles[{i}] = {text!r} is not a number (write a complex pole as "
+                   "text, \"-2+2j\")")
+        if not (math.isfinite(value.real) and math.isfinite(value.imag)):
+            r.fail(f"{where} poles[{i}] = {text!r} must be a finite number")
+        values.append(value)
+    for i, value in enumerate(values):
+        if value.imag != 0 and values.count(value.conjugate()) != values.count(value):
+            r.fail(f"{where} poles[{i}] = {poles[i]!r} has no conjugate {value.conjugate()!r}"
+                   " in the list (the closed loop is real: complex poles come in pairs)")
+    free = table["free"]
+    if not (isinstance(free, list) and free and all(isinstance(x, str) for x in free)):
+        r.fail(f"{where} free must be a list of names of [design.gains]")
+    for name in free:
+        if name not in gains:
+            r.fail(f"{where} free: {name!r} is not a gain of [design.gains] (gains: "
+                   f"{', '.join(gains) or 'none'})")
+    if len(set(free)) < len(free):
+        r.fail(f"{where} free names a gain twice")
+    return Target(tuple(values), tuple(free))
 
 
 def _region(r, table, q):

@@ -21,7 +21,7 @@ TIERS = {
              "test_floors", "test_integral_action", "test_kinetic_reduction", "test_layers",
              "test_metrics", "test_mutation", "test_plant_model", "test_regressors",
              "test_results", "test_runtime", "test_symbolic", "test_systems", "test_tora",
-             "test_tiers"),
+             "test_tiers", "test_tuning"),
     "fmu": ("test_build", "test_design_cache", "test_design_inputs", "test_exit", "test_fmi3",
             "test_fmu_state", "test_fmus", "test_generated", "test_glibc_versions",
             "test_metadata", "test_mq_runtimes", "test_native", "test_units",
@@ -47,7 +47,7 @@ MODULE_MARKERS = {
     "design": ("test_ball_and_beam", "test_cart_pole", "test_codegen", "test_controller_package",
                "test_design", "test_design_cache", "test_design_inputs", "test_generated",
                "test_kinetic_reduction", "test_mq_worked_example", "test_runtime",
-               "test_symbolic", "test_systems", "test_tora", "test_units"),
+               "test_symbolic", "test_systems", "test_tora", "test_tuning", "test_units"),
     "interop": ("test_interop", "test_windows_binaries"),
 }
 #: ... and by test name (a substring of the node id).

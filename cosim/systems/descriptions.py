@@ -30,8 +30,10 @@ def path_of(name_or_path):
 
 def load(name_or_path):
     """A shipped description by name (``"iwip"``) or a user's TOML file by path. A user's
-    file may not take a shipped system's name (the FMUs and modules are named after it)."""
-    from controller import system
+    file may not take a shipped system's name (the FMUs and modules are named after it).
+    A description with ``[design.target]`` comes with its free gains solved for the target
+    poles (:func:`controller.tuning.tuned`; an unreachable target is refused)."""
+    from controller import system, tuning
 
     path = path_of(name_or_path)
     s = system.load(path)
@@ -39,4 +41,4 @@ def load(name_or_path):
     if path.parent != SYSTEM_DIR and shipped.is_file():
         raise DescriptionError(f"{path}: name {s.name!r} is a shipped system's "
                                "(cosim/systems/); give yours another name")
-    return s
+    return tuning.tuned(s)

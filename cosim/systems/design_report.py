@@ -2,6 +2,8 @@
 import numpy as np
 import sympy as sp
 
+from controller import tuning
+
 
 #: The largest expression, in sympy operations, that the report tidies (expands and collects
 #: in the state): a larger one, or one whose expanded form exceeds this, prints as derived.
@@ -208,4 +210,28 @@ def report(d, latex=False, overrides=None):
               f"- Kv > 0: eigenvalues {_numbers(checks['Kv_eigenvalues'])}: holds.",
               f"- Closed loop u = u_ida linearised at (q*, 0): eigenvalues "
               f"{_numbers(checks['closed_loop_eigenvalues'])}.", ""]
+    if s.target is not None:
+        lines += _target_lines(d, checks["closed_loop_eigenvalues"], overrides)
     return "\n".join(lines)
+
+
+def _target_lines(d, eigenvalues, overrides):
+    """The ``[design.target]`` section: the target poles, the solved gains, the achieved
+    poles (paired with the targets) and whether each is within ``tuning.TOLERANCE``."""
+    s = d.system
+    poles, errors = tuning.paired(eigenvalues, s.target.poles)
+    reached = bool(np.max(errors) <= tuning.TOLERANCE)
+    at = "at these values" if overrides else "at the solved gains"
+    lines = ["## Target poles (local dynamics assignment)", "",
+             f"- Target poles of the loop linearised at (q*, 0): {_numbers(s.target.poles)}",
+             "- Free gains, solved for them (the description's values were the start): "
+             + ", ".join(f"{name} = {s.gains[name].value:.10g}" for name in s.target.free),
+             f"- Achieved poles {at}: {_numbers(poles)} (smallest damping ratio "
+             f"{tuning.damping_ratio(poles):.4g}; largest error relative to the target's "
+             f"magnitude {np.max(errors):.3g})",
+             f"- Target {'reached' if reached else 'not reached'} (every pole within "
+             f"{tuning.TOLERANCE:g} of its target, relative to its magnitude)"
+             + ("" if reached else ": missed " + _numbers(
+                 [x for x, e in zip(s.target.poles, errors) if not e <= tuning.TOLERANCE])),
+             ""]
+    return lines

@@ -1,0 +1,215 @@
+"""Gains from target poles: local dynamics assignment (Kotyczka & Lohmann 2010).
+
+A description's ``[design.target]`` names closed-loop poles ``lambda*_1..lambda*_2n`` [1/s]
+of the loop ``u = u_ida`` linearised at ``(q*, 0)`` and the gains of ``[design.gains]`` that
+the designer may choose. Linearised there, the IDA-PBC loop depends on ``Md(q*)``, the
+Hessian of ``Vd`` at ``q*`` and ``Kv`` only, so the free gains enter its Jacobian
+``A(g) = d(qdot, pdot)/d(q, p)`` at ``(q*, 0)`` through a few numbers. :func:`solve` finds
+``g`` with
+
+    det(s I - A(g)) = prod_k (s - lambda*_k)                                          (1)
+
+by matching the coefficients ``a_j`` of both sides scaled by ``w^j``,
+``w = (prod_k |lambda*_k|)^(1/2n)`` (the residual ``(a_j(g) - a*_j) / w^j``), with
+:func:`scipy.optimize.least_squares` from the description's values and from starts spread
+over six decades around them. A gain with ``rule = "> 0"`` (or ``">= 0"``) is solved for
+in ``log g``, so it stays positive. The target is reached when every achieved pole is within
+:data:`TOLERANCE` of its target relative to the target's magnitude (poles paired by
+:func:`scipy.optimize.linear_sum_assignment`). ``A(g)`` is derived once with sympy and
+evaluated by a lambdified function per iteration.
+
+:func:`tuned` gives the description with the solved values in place of the free gains' (the
+design's values: ``check()`` and the generated FMUs use them), or refuses an unreachable
+target with a :class:`DesignFailure` that names the best poles the family reaches, their
+smallest damping ratio and the targets missed. The result is kept in the design cache.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from pathlib import Path
+import time
+
+import numpy as np
+from scipy.optimize import least_squares, linear_sum_assignment
+import sympy as sp
+
+from . import cache, symbolic
+from .errors import DesignFailure
+
+#: A pole is reached when ``|lambda - lambda*| <= TOLERANCE |lambda*|``.
+TOLERANCE = 1e-6
+#: Starts of the solver besides the description's values (log-uniform factors in
+#: ``10^[-3, 3]``, a fixed seed: the result is a function of the description).
+STARTS = 24
+_SOURCE = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+
+
+@dataclasses.dataclass(frozen=True)
+class Tuning:
+    """The result of :func:`solve`: the best gains found and the poles they give."""
+
+    target: tuple               # complex, the description's order
+    gains: dict                 # free gain name -> solved value
+    poles: tuple                # achieved, paired with target (same order)
+    errors: tuple               # |lambda - lambda*| / |lambda*| per target
+    reached: bool
+    starts: int                 # solver starts used
+    seconds: float              # wall time of the solve [s]
+
+    @property
+    def damping(self):
+        """The smallest damping ratio ``-Re lambda / |lambda|`` of the achieved poles."""
+        return damping_ratio(self.poles)
+
+    def missed(self):
+        """``[(target, achieved, relative error)]`` of the targets not reached."""
+        return [(t, p, e) for t, p, e in zip(self.target, self.poles, self.errors)
+                if not e <= TOLERANCE]
+
+
+def damping_ratio(poles):
+    """The smallest damping ratio ``zeta = -Re lambda / |lambda|`` of ``poles`` (``nan``
+    for a pole at 0)."""
+    poles = np.asarray(poles, dtype=complex)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return float(np.min(-poles.real / np.abs(poles)))
+
+
+def paired(poles, target):
+    """``(poles, errors)``: ``poles`` reordered to pair with ``target`` (least total
+    distance) and each pair's distance relative to the target's magnitude (absolute for a
+    target at 0)."""
+    poles, target = np.asarray(poles, complex), np.asarray(target, complex)
+    cost = np.abs(target[:, None] - poles[None, :])
+    rows, cols = linear_sum_assignment(cost)
+    out = poles[cols[np.argsort(rows)]]
+    scale = np.where(np.abs(target) > 0, np.abs(target), 1.0)
+    return out, np.abs(out - target) / scale
+
+
+def jacobian(d, free):
+    """``A(g)``: the Jacobian of the nominal closed loop ``u = u_ida`` at ``(q*, 0)`` as a
+    numpy function of the free gains ``free`` (names), the other quantities at the
+    description's values (derived quantities written out in the gains)."""
+    s = d.system
+    x = list(s.q) + list(s.p)
+    u = dict(zip(d.inputs, d.u_ida))
+    nominal = {**{m: 0 for m in d.dM}, s.t: 0}
+    f = sp.Matrix(list(d.qdot) + list(d.pdot)).subs(u).subs(nominal)
+    f = f.subs({sym: 0 for sym in s.disturbance.free_symbols - set(x) - {s.t}} or {})
+    J = f.jacobian(x).subs({**dict(zip(s.q, s.equilibrium)), **{p: 0 for p in s.p}})
+    for table in (s.design_derived, s.derived):            # the last definition first
+        for sym, expr in reversed(list(table.items())):
+            J = J.subs(sym, expr)
+    symbols = [s.gains[name].symbol for name in free]
+    values = d.values()
+    fixed = {sym: value for table in (s.parameters, s.gains) for sym, value in
+             ((q.symbol, values[q.symbol]) for q in table.values()) if sym not in symbols}
+    J = J.subs(fixed)
+    left = J.free_symbols - set(symbols)
+    if left:
+        raise DesignFailure(f"{s.path}: the linearised loop depends on "
+                            f"{', '.join(sorted(map(str, left)))} beyond the free gains")
+    f = sp.lambdify(symbols, J, "numpy")
+    return lambda g: np.array(f(*g), dtype=float)
+
+
+def solve(d, target=None, free=None):
+    """Solve (1) for the free gains of the design ``d`` (``target``, ``free``: the
+    description's ``[design.target]`` unless given); a :class:`Tuning`, reached or not."""
+    s = d.system
+    target = tuple(complex(x) for x in (target if target is not None else s.target.poles))
+    free = tuple(free if free is not None else s.target.free)
+    start = time.perf_counter()
+    A = jacobian(d, free)
+    qty = [s.gains[name] for name in free]
+    positive = np.array([q.rule in ("> 0", ">= 0") for q in qty])
+    guess = np.array([q.value for q in qty])
+    scale = np.where(guess != 0, np.abs(guess), 1.0)
+    if np.any(positive & ~(guess > 0)):
+        bad = [q.name for q, p in zip(qty, positive) if p and not q.value > 0]
+        raise DesignFailure(f"{s.path}: [design.target] free gain(s) {', '.join(bad)} must "
+                            "start at a positive value (their rule keeps them positive)")
+    w = float(np.prod(np.abs(target)) ** (1 / len(target))) or 1.0
+    powers = w ** np.arange(len(target) + 1)
+    wanted = np.real(np.poly(target)) / powers
+
+    def gains(y):
+        return np.where(positive, np.exp(np.where(positive, y, 0.0)), y * scale)
+
+    def residual(y):
+        J = A(gains(y))
+        if not np.all(np.isfinite(J)):
+            return np.full(len(wanted) - 1, 1e10)
+        return (np.real(np.poly(J)) / powers - wanted)[1:]
+
+    def to_y(g):
+        return np.where(positive, np.log(np.where(positive, g, 1.0)), g / scale)
+
+    rng = np.random.default_rng(0)
+    factors = [np.ones(len(free))] + [10.0 ** rng.uniform(-3, 3, len(free))
+                                      for _ in range(STARTS)]
+    best = None
+    for i, factor in enumerate(factors):
+        y0 = to_y(guess * factor)
+        if not np.all(np.isfinite(residual(y0))):
+            continue
+        fit = least_squares(residual, y0, method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                            max_nfev=400 * (len(free) + 1))
+        g = gains(fit.x)
+        poles, errors = paired(np.linalg.eigvals(A(g)), target)
+        if best is None or fit.cost < best[0]:
+            best = (fit.cost, g, poles, errors)
+        if np.max(errors) <= TOLERANCE:
+            break
+    _, g, poles, errors = best
+    return Tuning(target=target, gains=dict(zip(free, (float(x) for x in g))),
+                  poles=tuple(complex(p) for p in poles),
+                  errors=tuple(float(e) for e in errors),
+                  reached=bool(np.max(errors) <= TOLERANCE), starts=i + 1,
+                  seconds=time.perf_counter() - start)
+
+
+def result(system):
+    """The :class:`Tuning` of a description with ``[design.target]`` (kept in the design
+    cache, keyed on the description and this module's source). The symbolic design it
+    linearises is the description's without its target (shared by targets)."""
+    d = symbolic.design(dataclasses.replace(system, target=None))
+    return cache.memoized(f"target-{_SOURCE}", system, lambda: solve(
+        d, system.target.poles, system.target.free), lambda t: t)
+
+
+def tuned(system):
+    """``system`` with the solved gains of its ``[design.target]`` as the free gains'
+    values (unchanged without a target); refuses an unreachable target."""
+    if system.target is None:
+        return system
+    t = result(system)
+    if not t.reached:
+        raise DesignFailure(f"{system.path}: [design.target] not reached: " + summary(t))
+    gains = {name: dataclasses.replace(q, value=t.gains[name]) if name in t.gains else q
+             for name, q in system.gains.items()}
+    return dataclasses.replace(system, gains=gains)
+
+
+def _numbers(values):
+    return ", ".join(f"{complex(v).real:.6g}" + (f"{complex(v).imag:+.6g}j"
+                                                  if complex(v).imag else "")
+                     for v in values)
+
+
+def summary(t):
+    """One paragraph of a :class:`Tuning`: achieved poles, smallest damping ratio, gains and
+    the targets missed."""
+    text = (f"target poles {_numbers(t.target)}; "
+            f"{'reached' if t.reached else 'best reached'}: poles {_numbers(t.poles)} "
+            f"(smallest damping ratio {t.damping:.4g}, largest relative error "
+            f"{max(t.errors):.3g}) at "
+            + ", ".join(f"{k} = {v:.10g}" for k, v in t.gains.items()))
+    missed = t.missed()
+    if missed:
+        text += ("; missed: " + "; ".join(f"{_numbers([a])} (achieved {_numbers([b])}, "
+                                          f"relative error {e:.3g})" for a, b, e in missed)
+                 + f" ({t.starts} solver starts)")
+    return text
