@@ -18,7 +18,7 @@ import sympy as sp
 
 from controller import symbolic, system, tuning
 from controller.errors import DescriptionError, DesignFailure
-from cosim.systems import descriptions
+from cosim.systems import descriptions, generated
 
 TARGET = Path(__file__).parent / "descriptions" / "cart_pole_target.toml"
 UNREACHABLE = (-2 + 2j, -2 - 2j, -3, -4)
@@ -105,6 +105,16 @@ def test_the_solved_gains_place_the_target_poles(raw, tuned):
         _, errors = tuning.paired(poles, target)
         assert np.max(errors) <= 1e-6
     assert tuning.damping_ratio(target) == pytest.approx(2 ** -0.5)
+
+
+def test_the_generated_controller_takes_the_solved_gains(tuned, tmp_path):
+    _, files = generated.generate(tuned, tmp_path)
+    namespace = {}
+    exec(compile(Path(files["controller"]).read_text(), files["controller"], "exec"), namespace)
+    defaults = {name: value for name, value, *_ in namespace["PARAMETERS"]}
+    for name in ("alpha", "m22_0", "kp", "Kv"):
+        assert defaults[name] == tuned.gains[name].value
+    assert defaults["m22_0"] != 300.0
 
 
 def test_the_solver_reaches_the_target_fast(base, raw):
