@@ -163,6 +163,10 @@ def solve(d, target=None, free=None):
             best = (fit.cost, g, poles, errors)
         if np.max(errors) <= TOLERANCE:
             break
+    if best is None:
+        raise DesignFailure(f"{s.path}: [design.target]: the linearised loop is not finite at "
+                            f"any of {len(factors)} starts of "
+                            + ", ".join(f"{q.name} = {q.value:g}" for q in qty))
     _, g, poles, errors = best
     return Tuning(target=target, gains=dict(zip(free, (float(x) for x in g))),
                   poles=tuple(complex(p) for p in poles),
@@ -212,4 +216,11 @@ def summary(t):
         text += ("; missed: " + "; ".join(f"{_numbers([a])} (achieved {_numbers([b])}, "
                                           f"relative error {e:.3g})" for a, b, e in missed)
                  + f" ({t.starts} solver starts)")
+        repeated = sorted({(a, t.target.count(a)) for a, _, _ in missed
+                           if t.target.count(a) > 2}, key=lambda x: (x[0].real, x[0].imag))
+        if repeated:
+            text += ("; " + ", ".join(f"{_numbers([a])} is asked {k} times" for a, k in repeated)
+                     + ": a k-fold pole is computed in floating point to about 1e-16^(1/k) of "
+                     "its magnitude, so more than two equal targets cannot be confirmed to "
+                     f"{TOLERANCE:g}; ask for distinct poles")
     return text

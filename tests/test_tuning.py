@@ -150,6 +150,16 @@ def test_an_unreachable_target_is_refused_with_what_the_family_reaches(base, raw
     assert "missed: -2+2j (achieved -2.26452+2.17788j" in text
 
 
+def test_a_triple_pole_cannot_be_confirmed_and_says_why(base, raw):
+    """-3 (three times), -3.56545 satisfy a1 = 9.81 a3; the fit's poles split the triple pole
+    by about 1e-16^(1/3) of its magnitude."""
+    b = (29.43 * 3 - 27) / (27 - 9.81)
+    t = tuning.solve(base, (-3, -3, -3, -b), raw.target.free)
+    assert not t.reached
+    assert 1e-6 < max(t.errors) < 1e-4
+    assert "-3 is asked 3 times: a k-fold pole is computed" in tuning.summary(t)
+
+
 def test_a_positive_gain_must_start_positive(base):
     s = base.system
     gains = {**s.gains, "kp": dataclasses.replace(s.gains["kp"], value=-0.01)}

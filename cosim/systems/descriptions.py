@@ -33,7 +33,7 @@ def load(name_or_path):
     file may not take a shipped system's name (the FMUs and modules are named after it).
     A description with ``[design.target]`` comes with its free gains solved for the target
     poles (:func:`controller.tuning.tuned`; an unreachable target is refused)."""
-    from controller import system, tuning
+    from controller import system
 
     path = path_of(name_or_path)
     s = system.load(path)
@@ -41,4 +41,8 @@ def load(name_or_path):
     if path.parent != SYSTEM_DIR and shipped.is_file():
         raise DescriptionError(f"{path}: name {s.name!r} is a shipped system's "
                                "(cosim/systems/); give yours another name")
+    if s.target is None:
+        return s
+    from controller import tuning       # scipy and the designer: only for a target
+
     return tuning.tuned(s)
