@@ -16,6 +16,7 @@ modules (standard library only) from a :class:`controller.symbolic.SymbolicDesig
 The slaves ``fmu_src/generated_slave.py`` serve any such pair as FMUs. Design time only.
 """
 from dataclasses import dataclass
+from itertools import combinations
 from pathlib import Path
 
 import sympy as sp
@@ -102,8 +103,6 @@ def _minors(matrix):
 
 def _principal_minors(matrix):
     """Every principal minor (all >= 0 <=> positive semi-definite), with labels."""
-    from itertools import combinations
-
     n = matrix.shape[0]
     out = []
     for k in range(1, n + 1):

@@ -8,9 +8,13 @@ Each command imports the modules it needs when it runs: a command needs only its
 (sympy, dask, CMake, ...) and ``idapbc list`` does not pay for the rest.
 """
 import argparse
+import errno
 import importlib.util
+import json
 import os
+import select
 import sys
+import tempfile
 from pathlib import Path
 
 from cosim import scenarios
@@ -40,8 +44,6 @@ def _check_out(path, flag="--out", file=False):
     where a folder must be, /proc, a read-only file system and a folder the user may not
     write; nothing is left behind.
     """
-    import tempfile
-
     p = Path(path)
     if p.is_dir() and file:
         raise UsageError(f"{flag} {path} cannot be written: it is a directory")
@@ -57,8 +59,6 @@ def _check_out(path, flag="--out", file=False):
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".idapbc-probe-"):
             pass
     except OSError as err:
-        import errno
-
         why = ("no file can be created there" if err.errno == errno.ENOENT   # e.g. /proc
                else err.strerror or str(err))
         raise UsageError(f"{flag} {path} cannot be written: {folder}: {why}") from None
@@ -249,8 +249,6 @@ def _cmd_run(args):
 def _say_replaced(folder, new):
     """One line on stderr when ``folder`` holds an earlier run's results (which the run
     replaces), with the configuration of that run, from its metrics.json."""
-    import json
-
     old = folder / "metrics.json"
     if not old.is_file():
         return
@@ -488,8 +486,6 @@ def _stdout_closed():
     except (AttributeError, OSError, ValueError):   # captured, replaced or closed stdout
         return False
     try:
-        import select
-
         poller = select.poll()
         poller.register(fd, 0)      # POLLERR and POLLHUP are always reported
         return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))

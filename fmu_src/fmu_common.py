@@ -6,10 +6,14 @@ on their package's slave class and supply the version-specific parts: ``_KINDS``
 ``_ENUMS`` (the package's variable classes and enumerations), ``_ERROR`` (the error status),
 ``_DefaultExperiment`` and the FMI function names.
 """
+import atexit
+import ctypes
 import functools
+import glob
 import math
 import os
 import re
+import threading
 from xml.etree import ElementTree
 
 #: The units a unit may be composed of, with their SI base exponents (UnitDefinitions of
@@ -212,9 +216,6 @@ def _finalize_loaded_binaries(paths):
     When the FMU's library started the interpreter itself (a host not written in Python),
     this runs inside that library's own exit-time teardown, on its interpreter thread, where
     the call would release the state a second time; then nothing is done."""
-    import ctypes
-    import threading
-
     if threading.get_native_id() != os.getpid():
         return
     for path in paths:
@@ -240,9 +241,6 @@ def finalize_at_exit(resources):
         root = os.path.dirname(os.path.normpath(resources))
         if root in _EXIT_FINALIZED:
             return
-        import atexit
-        import glob
-
         paths = sorted(p for p in glob.glob(os.path.join(root, "binaries", "*", "*"))
                        if p.endswith((".so", ".dylib")))
         _EXIT_FINALIZED.add(root)

@@ -8,7 +8,10 @@ import io
 import shutil
 import sys
 import tempfile
+import zipfile
 from pathlib import Path
+
+from fmpy import platform, platform_tuple, sharedLibraryExtension
 
 # Import the installed builders before any FMU runs in this process: each FMU puts its
 # resources/ (with an embedded copy of pythonfmu or pythonfmu3, without the binaries) on
@@ -151,10 +154,6 @@ def _build_native(out_dir, names, loop, noop=False, fmi=2):
 
 def _check_binary(path, fmi):
     """Refuse an FMU that lacks the shared library for this platform."""
-    import zipfile
-
-    from fmpy import platform, platform_tuple, sharedLibraryExtension
-
     folder = platform if fmi == 2 else platform_tuple      # linux64 / x86_64-linux
     with zipfile.ZipFile(path) as z:
         wanted = f"binaries/{folder}/{path.stem}{sharedLibraryExtension}"

@@ -17,12 +17,17 @@ Linux glibc 2.17 or later, ``fmu_src/native/portable.h``): no Python.
 """
 import math
 import shutil
+import subprocess
 import sys
 import tempfile
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
+
+import fmpy
+from fmpy import read_model_description
+from fmpy.build import create_cmake_settings
 
 import fmu_src
 from cosim.core import fmi
@@ -178,8 +183,6 @@ def build_description(model, fmi=2):
 
 
 def _headers(fmi):
-    import fmpy
-
     folder = Path(fmpy.__file__).resolve().parent / "c-code"
     return [folder / h for h in HEADERS[fmi]]
 
@@ -195,12 +198,6 @@ def _compile(unzip, build_dir, model, target=None, c_flags=None):
     mingw-w64 cross compiler, into ``binaries/win64`` (FMI 3.0: ``x86_64-windows``). The
     same project, sources and build type (Release) either way; ``c_flags`` is added to
     CMAKE_C_FLAGS."""
-    import subprocess
-
-    import fmpy
-    from fmpy import read_model_description
-    from fmpy.build import create_cmake_settings
-
     build_dir.mkdir()
     windows = target == "windows" or (target is None and fmpy.system == "windows")
     options = {} if windows else {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}  # libm: sin, ...
@@ -253,9 +250,6 @@ def build_native_fmu(python_fmu, loop, model, out_path, noop=False, fmi=2, windo
     the Windows x64 binary, cross-compiled with mingw-w64: ``windows`` None builds it when
     the cross compiler is found (and notes once on stderr when it is not), True requires
     it, False skips it."""
-    import fmpy
-    from fmpy import read_model_description
-
     if shutil.which("cmake") is None:
         raise NativeBuildError("native FMUs need CMake: pip install cmake (the extra "
                                "[native]) and a C compiler (Debian: apt-get install gcc)")

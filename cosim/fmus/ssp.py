@@ -22,6 +22,7 @@ from xml.etree import ElementTree
 from xml.etree.ElementTree import Element, SubElement, register_namespace, tostring
 from xml.sax.saxutils import unescape
 
+import fmpy.ssp
 from fmpy import read_model_description
 
 from cosim.core.fmi import FMI2_TYPE, parse_start, start_text, value_type
@@ -236,8 +237,7 @@ def with_start_values(fmu, values):
 
 
 def _validate(xml_bytes, schema_name):
-    import fmpy.ssp
-    from lxml import etree
+    from lxml import etree  # the extra [interop]: only SSP validation needs it
 
     schema_dir = Path(fmpy.ssp.__file__).parent / "schema"
     schema = etree.XMLSchema(etree.parse(str(schema_dir / schema_name)))

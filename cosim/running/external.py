@@ -8,12 +8,25 @@ import importlib.util
 import os
 import shutil
 import stat
+import subprocess
 import sysconfig
 import tempfile
 import uuid
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
+import attrs
 import numpy as np
+from fmpy.container_fmu.cli import create_container_fmu
+from fmpy.container_fmu.config import Component, Configuration, Connection
+from fmpy.model_description import (
+    CoSimulation,
+    DefaultExperiment,
+    ModelDescription,
+    ModelVariable,
+    Unknown,
+)
 
 from cosim import systems
 from cosim.core.fmi import model_description
@@ -187,8 +200,6 @@ def run_ecos_cli(ssp_path, stop, step, parameter_set=None, workdir=None, loop=No
     for the native FMUs). Returns the structured array read from the CSV ecos writes (six
     decimals).
     """
-    import subprocess
-
     if workdir is None:
         with tempfile.TemporaryDirectory(prefix="idapbc-ecos-") as tmp:
             return run_ecos_cli(ssp_path, stop, step, parameter_set, tmp, loop, preload)
@@ -223,9 +234,6 @@ def isolated(fn, *args, **kwargs):
     live interpreter leaves objects behind that crash a later garbage collection. In a fresh
     process that cannot reach the caller.
     """
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
     with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
         return pool.submit(fn, *args, **kwargs).result()
 
@@ -237,18 +245,6 @@ def container_fmu(scenario, run, fmus, out, step=None):
     parameter values as the container's parameters (start values). The container's own
     binary (fmpy's, C) steps the components at ``step`` (default: the scenario's) in the
     order of the loop's connections (Gauss-Seidel). Returns ``out``."""
-
-    import attrs
-    from fmpy.container_fmu.cli import create_container_fmu
-    from fmpy.container_fmu.config import Component, Configuration, Connection
-    from fmpy.model_description import (
-        CoSimulation,
-        DefaultExperiment,
-        ModelDescription,
-        ModelVariable,
-        Unknown,
-    )
-
 
     loop = scenario.loop
     step = scenario.step if step is None else step

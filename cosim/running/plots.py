@@ -1,4 +1,5 @@
 """Figures in the manner of thesis Figures 4.2-4.39: q, p, theta_hat, u against time."""
+import pickle
 import re
 
 import numpy as np
@@ -126,8 +127,6 @@ def serve(jobs, answers):
     """The drawing process's loop: ``(args, kwargs)`` of :func:`draw` pickled one after
     another on the binary stream ``jobs``, until ``None``; for each, ``("ok", path)`` or
     ``("error", exception)`` pickled on ``answers``."""
-    import pickle
-
     while (job := pickle.load(jobs)) is not None:
         try:
             answer = ("ok", draw(*job[0], **job[1]))

@@ -24,6 +24,7 @@ k. fmpy's container FMU (its C binary) stepping the native pair inside, driven b
 """
 import json
 import math
+import subprocess
 import sys
 import tempfile
 import time
@@ -31,6 +32,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from fmpy import simulate_fmu
 
 from cosim import scenarios
 from cosim.core.master import PYTHON_LOOP, CoSimulation
@@ -211,8 +213,6 @@ class _Timed:
 def _container(scenario, fmus, folder, stop, step, log):
     """The row k callable: fmpy.simulate_fmu of the closed loop as fmpy's container FMU
     (host step 1 s, or the run when shorter), or None where fmpy cannot make one."""
-    from fmpy import simulate_fmu
-
     host = min(1.0, stop)
     try:
         path = external.container_fmu(scenario, "adaptive", fmus, Path(folder) / "sim2.fmu",
@@ -254,6 +254,8 @@ def accuracy_study(fmu_dir="dist/fmu", names=("sim2", "sim3"), steps=STEPS, stop
 
 
 def accuracy_figure(study, path):
+    # imported here: matplotlib.use selects the backend of the whole process, which only
+    # drawing this figure may do (not importing this module)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -285,8 +287,6 @@ def end_to_end(fmu_dir="dist/fmu", stop=60.0, repeat=3, log=print, name="sim2",
     Returns the best of ``repeat`` runs: wall seconds, co-simulation seconds, their ratio
     (the overhead of start-up, metrics, result files and figures) and the bytes written.
     """
-    import subprocess
-
     best = None
     for i in range(repeat):
         with tempfile.TemporaryDirectory() as tmp:

@@ -58,6 +58,8 @@ def level(scenario, boundary=FALLEN_ANGLE, E=None):
     the kinetic energy is >= 0; minimised over the other coordinates) and at the loop's rim
     (the lowest saddle of Hd), and where each is; ``{"c_star", "boundary", "rim", "at"}``.
     ``E``: the scenario's :class:`Energy`, if already built."""
+    # imported here: cosim.cli imports this module for every command, and scipy.optimize
+    # (~0.2 s) or matplotlib (~0.2 s) at the top would add to each command's start-up
     from scipy.optimize import minimize
 
     E = E or Energy(scenario)
@@ -297,7 +299,7 @@ def _plane(scenario, E, out, plane, axes, eq, samples, seed, stop, runtime, fmu_
 
 
 def _figure(scenario, E, rows, c, parameter, box, path):
-    import matplotlib
+    import matplotlib  # here, not at the top: start-up cost (see level)
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

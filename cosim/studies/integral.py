@@ -360,6 +360,8 @@ def table(rows):
 def figures(outdir, mods=None, d=0.01):
     """q1, q2 and u of simulation 7's plant (standard and integral laws), without and with
     the disturbance ``d`` [N.m], written as PNGs into ``outdir``; returns their paths."""
+    # imported here: matplotlib.use selects the backend of the whole process, which only
+    # drawing these figures may do (not importing this module)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -26,6 +26,7 @@ import json
 import logging
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -98,8 +99,6 @@ def load_spec(name_or_path, fmu_dir=None, runtime="python"):
 def axis_label(loop, key, fmus):
     """``r2 [N m s/rad]``: a swept parameter's name and unit (the FMU's declared unit; an
     uncertainty's, that of the estimate it is), the name alone when no unit is known."""
-    import re
-
     table, _, name = key.partition(".")
     unit = ""
     if table == "uncertainty":
@@ -496,6 +495,8 @@ _COLORS = {"converged": "#2ca02c", "bounded": "#ffbf00", "diverged": "#ff7f0e",
 
 def maps(spec, rows, out):
     """Class maps per controller and the adaptive-minus-standard difference map (PNG)."""
+    # imported here: cosim.cli imports this module for every command, and matplotlib at the
+    # top (~0.2 s) would add to each command's start-up
     import matplotlib
 
     matplotlib.use("Agg")
