@@ -5,6 +5,7 @@ import pytest
 
 from cosim.fmus.build import build_fmus
 from tests import tiers
+from tests.paths import c_compiler
 
 
 def pytest_configure(config):
@@ -56,9 +57,7 @@ def fmus3(tmp_path_factory):
 def native_fmus(tmp_path_factory):
     """The same two FMUs as native (C) FMI 2.0 FMUs (cosim.fmus.native; CMake and a C compiler,
     which .ci/run installs: without a compiler these tests are skipped, saying so)."""
-    import shutil
-
-    if not any(shutil.which(cc) for cc in ("cc", "gcc", "clang")):
+    if c_compiler() is None:
         pytest.skip("no C compiler for the native FMUs (Debian: apt-get install gcc)")
     return build_fmus(tmp_path_factory.mktemp("native"), runtime="native")
 

@@ -7,7 +7,6 @@ refused by name."""
 import copy
 import re
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,8 +14,9 @@ import sympy as sp
 
 from controller import runtime, symbolic, system
 from tests import hand_mq
+from tests.paths import SYSTEMS
 
-PATH = Path(__file__).resolve().parents[1] / "cosim" / "systems" / "ball_and_beam.toml"
+PATH = SYSTEMS / "ball_and_beam.toml"
 
 
 @pytest.fixture(scope="module")

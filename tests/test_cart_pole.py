@@ -6,7 +6,6 @@ definiteness at |q1| = pi/2, which check() names when the region reaches it."""
 import copy
 import re
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +13,9 @@ import sympy as sp
 
 from controller import symbolic, system
 from tests import hand_mq
+from tests.paths import SYSTEMS
 
-PATH = Path(__file__).resolve().parents[1] / "cosim" / "systems" / "cart_pole.toml"
+PATH = SYSTEMS / "cart_pole.toml"
 
 
 @pytest.fixture(scope="module")

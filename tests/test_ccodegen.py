@@ -4,7 +4,6 @@ into a shared library (a few exported wrappers around the static functions), cal
 through ctypes and compares with the Python class generated from the same methods."""
 import ctypes
 import math
-import shutil
 import subprocess
 
 import pytest
@@ -13,9 +12,9 @@ import sympy as sp
 from controller import codegen
 from controller.codegen import c as cprinter
 from tests import golden_models
+from tests.paths import c_compiler
 
-needs_cc = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None,
-                              reason="no C compiler")
+needs_cc = pytest.mark.skipif(c_compiler(("gcc", "cc")) is None, reason="no C compiler")
 
 t, x, v, u, k, c, w = sp.symbols("t x v u k c w", real=True)
 PARAMS = (k, c, w)
@@ -46,7 +45,7 @@ void power(const Model *m, const double *in, double *out) { model_power(m, in, o
 double field(const Model *m, int i) { return ((const double *)m)[i]; }
 """
     (tmp_path / "model.c").write_text(wrap)
-    cc = shutil.which("gcc") or shutil.which("cc")
+    cc = c_compiler(("gcc", "cc"))
     subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Werror", "-Wno-unused-const-variable",
                     "-Wno-unused-variable", "-shared", "-fPIC",
                     "-o", str(tmp_path / "model.so"), str(tmp_path / "model.c"), "-lm"],

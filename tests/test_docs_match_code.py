@@ -12,9 +12,8 @@ import re
 from pathlib import Path
 
 from cosim import usage
+from tests.paths import ROOT, SYSTEMS
 
-ROOT = Path(__file__).resolve().parents[1]
-SYSTEMS = ROOT / "cosim" / "systems"
 SWEEPS = ROOT / "cosim" / "sweeps"
 #: A placeholder of the usage (``SPEC``, ``NAME``), not a shipped name.
 PLACEHOLDER = re.compile(r"[A-Z]+")

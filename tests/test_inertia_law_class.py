@@ -8,7 +8,6 @@ and 3.0."""
 import itertools
 import math
 import random
-import shutil
 
 import numpy as np
 import pytest
@@ -19,6 +18,7 @@ from cosim.core.master import CoSimulation
 from cosim.studies import inertia
 from cosim.systems import generated
 from fmu_src.adaptive_law import InertiaEstimatingLaw
+from tests.paths import c_compiler
 
 NAMES = ("M11", "M12", "M22")
 SCENARIO = {"reaction_wheel": "reaction_wheel_inertia",
@@ -173,7 +173,7 @@ def test_off_the_nominal_inertia_the_flexible_joints_design_keeps_its_equilibriu
 
 @pytest.fixture(scope="module")
 def compiler():
-    if not any(shutil.which(cc) for cc in ("cc", "gcc", "clang")):
+    if c_compiler() is None:
         pytest.skip("no C compiler for the native FMUs (Debian: apt-get install gcc)")
 
 

@@ -10,7 +10,6 @@ momentum, the friction and the disturbance on it, the input, the inverse-inertia
 perturbation."""
 import math
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +18,7 @@ from fmpy import extract, read_model_description
 from controller import system as system_mod
 from cosim import scenarios
 from cosim.running.runner import simulate
+from tests import paths
 
 SYSTEMS = {"ball_and_beam": ("ball_and_beam_regulation", "ball_and_beam_disturbance"),
            "cart_pole": ("cart_pole_regulation", "cart_pole_disturbance"),
@@ -26,14 +26,13 @@ SYSTEMS = {"ball_and_beam": ("ball_and_beam_regulation", "ball_and_beam_disturba
 #: (runtime, FMI version) of each variant; the first is the one the others are held to.
 VARIANTS = {"python2": ("python", 2), "python3": ("python", 3),
             "native2": ("native", 2), "native3": ("native", 3)}
-SYSTEM_DIR = Path(__file__).resolve().parents[1] / "cosim" / "systems"
 STOP = 1.0          # s of each run (1000 communication steps at the scenarios' 1 ms)
 
 
 @pytest.fixture(scope="module")
 def built(described_fmus):
     """``get(system)`` -> ``{variant: {model: path}}``, each system built once, four ways."""
-    if not any(shutil.which(cc) for cc in ("cc", "gcc", "clang")):
+    if paths.c_compiler() is None:
         pytest.skip("no C compiler for the native FMUs (Debian: apt-get install gcc)")
 
     def get(system):
@@ -152,7 +151,7 @@ INVERSE_INERTIA = {("rad", "rad"): "1/(kg.m2)", ("m", "m"): "1/kg", ("m", "rad")
 
 
 def _described(system):
-    return system_mod.load(SYSTEM_DIR / f"{system}.toml")
+    return system_mod.load(paths.SYSTEMS / f"{system}.toml")
 
 
 def _actuated(s):

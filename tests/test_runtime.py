@@ -1,13 +1,12 @@
 """controller.runtime: the helpers that name and document the generated FMUs (the generated
 code itself is checked against the hand derivation in test_generated and test_systems)."""
-from pathlib import Path
 
 import pytest
 
 from controller import codegen, runtime, system
 from fmu_src.fmu_common import UNITS
+from tests.paths import SYSTEMS, c_compiler
 
-SYSTEMS = Path(__file__).resolve().parents[1] / "cosim" / "systems"
 
 
 @pytest.mark.parametrize("name, prefix", [
@@ -72,7 +71,7 @@ def test_an_unknown_unit_is_refused_with_the_known_ones():
                               f"{', '.join(UNITS)}")
 
 
-@pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="no C compiler")
+@pytest.mark.skipif(c_compiler(("gcc",)) is None, reason="no C compiler")
 @pytest.mark.parametrize("name", ["iwip", "flexible_joint", "reaction_wheel",
                                   "iwip without uncertainty"])
 def test_the_c_models_of_every_shipped_system_compile_cleanly(name, tmp_path):

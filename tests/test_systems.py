@@ -8,25 +8,24 @@ import copy
 import math
 import re
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
 
 from controller import symbolic, system
+from tests.paths import ROOT, SYSTEMS
 
-SYSTEM_DIR = Path(__file__).resolve().parents[1] / "cosim" / "systems"
-SHIPPED = sorted(p.stem for p in SYSTEM_DIR.glob("*.toml"))
+SHIPPED = sorted(p.stem for p in SYSTEMS.glob("*.toml"))
 
 
 def _data(name):
-    return tomllib.loads((SYSTEM_DIR / f"{name}.toml").read_text())
+    return tomllib.loads((SYSTEMS / f"{name}.toml").read_text())
 
 
 @pytest.fixture(scope="module")
 def designs():
-    return {name: symbolic.design(system.load(SYSTEM_DIR / f"{name}.toml")) for name in SHIPPED}
+    return {name: symbolic.design(system.load(SYSTEMS / f"{name}.toml")) for name in SHIPPED}
 
 
 def _named(d):
@@ -206,7 +205,7 @@ def test_reaction_wheel_inertia_regressor_is_the_one_in_docs(designs):
 def test_the_minimal_example_of_docs_systems_md_designs():
     """The TOML block of docs/systems.md: Vd = k/2 (q1 - q2)^2 + kp/2 q2^2, u_ida = -kp q2 -
     kv p2/J2, the friction regressor -p2/J2."""
-    text = (SYSTEM_DIR.parents[1] / "docs" / "systems.md").read_text()
+    text = (ROOT / "docs" / "systems.md").read_text()
     block = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
     d = symbolic.design(system.from_dict(tomllib.loads(block), "<docs/systems.md>"))
     report = d.check()

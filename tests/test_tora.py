@@ -2,16 +2,15 @@
 with M(q2), Md(q2): the law, Hd and yd equal a hand derivation written here (own
 sympy and numpy) at 200 random states to 1e-12; the matching residuals vanish symbolically;
 Hd' = -Kv yd^2 along the nominal loop; check() passes over one rotor turn."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 import sympy as sp
 
 from controller import symbolic, system
 from tests import hand_mq
+from tests.paths import SYSTEMS
 
-PATH = Path(__file__).resolve().parents[1] / "cosim" / "systems" / "tora.toml"
+PATH = SYSTEMS / "tora.toml"
 
 
 @pytest.fixture(scope="module")

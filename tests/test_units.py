@@ -2,7 +2,6 @@
 p_0, velocities, the controller's inputs), the figures label their axes with them, and a
 description's unknown unit is refused; and the design report of a M(q) design names what the
 designer did (the kinetic ODE, not the constant-M characteristics)."""
-from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
@@ -12,8 +11,8 @@ from controller.errors import DescriptionError
 from cosim import scenarios
 from cosim.running import plots
 from cosim.running.runner import signal_units
+from tests.paths import SYSTEMS
 
-SYSTEMS = Path(__file__).resolve().parents[1] / "cosim" / "systems"
 
 
 @pytest.fixture(scope="module")

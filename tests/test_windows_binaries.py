@@ -27,6 +27,7 @@ from fmpy.validation import validate_fmu
 from cosim import scenarios
 from cosim.fmus.native import BINARY_DIRS, MINGW, cross_compiler
 from cosim.running.runner import simulate
+from tests.paths import c_compiler
 
 pytestmark = pytest.mark.wine
 
@@ -58,7 +59,7 @@ def hosts(tmp_path_factory):
     if wine is None:
         pytest.skip("wine not found (Debian: apt-get install wine64): the Windows binaries "
                     "cannot be run")
-    cc = shutil.which("cc") or shutil.which("gcc")
+    cc = c_compiler(("cc", "gcc"))
     if cc is None:
         pytest.skip("no C compiler for the Linux host")
     out = tmp_path_factory.mktemp("hosts")
