@@ -2,9 +2,10 @@
 functions: an independent reference for the FMUs, which run the code generated from the
 IWIP's system description (cosim/iwip.py).
 
-``LOOP`` is the shipped IWIP loop with its ``law``, ``plant``, ``rhs``, ``integrator`` and
-``[uncertainty] D11`` taken from the hand derivation, so that a reference solution of it
-(cosim.running.reference) computes every scenario with equations derived and written by hand.
+``LOOP`` is the shipped IWIP loop with its ``law``, ``plant``, ``rhs``, ``integrator`` (its
+part ``"running"``) and ``[uncertainty] D11`` taken from the hand derivation, so that a
+reference solution of it (cosim.running.reference) computes every scenario with equations
+derived and written by hand.
 """
 from dataclasses import replace
 
@@ -37,8 +38,9 @@ def _structured_dM(D11, values):
 
 
 NAME = "iwip_hand"
-LOOP = replace(iwip.LOOP, name=NAME, law=_law, plant=_plant, rhs=rhs, integrator=Integrator,
-               uncertainty={"D11": _structured_dM})
+LOOP = replace(iwip.LOOP.with_part("running", law=_law, plant=_plant, rhs=rhs,
+                                   integrator=Integrator),
+               name=NAME, uncertainty={"D11": _structured_dM})
 
 
 def scenario_design(scenario, run="adaptive", fmus=None):

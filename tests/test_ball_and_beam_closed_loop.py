@@ -8,6 +8,7 @@ from scipy.integrate import solve_ivp
 
 from cosim import scenarios
 from cosim.core import metrics
+from cosim.running import parts as run_parts
 from cosim.running.runner import simulate
 from tests.test_cosim import certificate_residual
 
@@ -35,7 +36,7 @@ def runs(bb_fmus):
 
 
 def _metrics(s, data, res, fmus):
-    return metrics.compute(data, s.loop.true_theta(s, fmus), res.status, s.loop.target)
+    return metrics.compute(data, s.loop.true_theta(s, fmus), res.status, run_parts.models(s.loop).target)
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -114,7 +115,7 @@ def test_the_plant_step_against_solve_ivp(bb_fmus):
     loop = loop_mod.get("ball_and_beam")
     s = scenarios.load("ball_and_beam_regulation")
     values = loop.values(s, "standard", bb_fmus)
-    model = loop.plant(values)
+    model = run_parts.models(loop).plant(values)
     rng = np.random.default_rng(3)
     for _ in range(50):
         x0 = np.concatenate([rng.uniform(-0.5, 0.5, 1), rng.uniform(-0.3, 0.3, 1),

@@ -2,6 +2,7 @@
 import os
 
 from cosim.fmus import build
+from cosim.fmus import parts as fmu_parts
 from cosim.systems.iwip import LOOP
 
 
@@ -9,7 +10,7 @@ def test_stale_and_missing_fmus_are_rebuilt_and_reported(tmp_path):
     built = build.build_fmus(tmp_path)
     assert build.stale_fmus(tmp_path) == {}
     plant, controller = built["IWIPPlant"], built["AdaptiveIDAPBC"]
-    old = LOOP.scripts[2]["IWIPPlant"].stat().st_mtime - 3600
+    old = fmu_parts.sources(LOOP).scripts[2]["IWIPPlant"].stat().st_mtime - 3600
     os.utime(plant, (old, old))                      # older than the sources it carries
     controller.unlink()
     newer = _newest_name(plant)
@@ -43,7 +44,7 @@ def test_fmus_of_the_other_runtime_are_stale(tmp_path, fmus, native_fmus):
 
 def _newest_name(fmu):
     """The first carried source that is newer than ``fmu``, as stale_fmus names it."""
-    sources = [LOOP.scripts[2][fmu.stem]]
+    sources = [fmu_parts.sources(LOOP).scripts[2][fmu.stem]]
     for f in build.project_files(fmu.stem):
         sources += list(f.glob("*.py")) if f.is_dir() else [f]
     return next(s.name for s in sources if s.stat().st_mtime > fmu.stat().st_mtime)

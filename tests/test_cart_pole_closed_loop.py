@@ -7,6 +7,7 @@ from scipy.integrate import solve_ivp
 
 from cosim import scenarios
 from cosim.core import metrics
+from cosim.running import parts as run_parts
 from cosim.running.runner import simulate
 from tests.test_cosim import certificate_residual
 
@@ -27,7 +28,7 @@ def outcome(cp_fmus):
             s = scenarios.load(name)
             data, res = simulate(s, run, cp_fmus)
             cache[name, run] = (data, metrics.compute(data, s.loop.true_theta(s, cp_fmus),
-                                                      res.status, s.loop.target))
+                                                      res.status, run_parts.models(s.loop).target))
         return cache[name, run]
     return get
 
@@ -79,7 +80,7 @@ def test_the_plant_step_against_solve_ivp(cp_fmus):
 
     loop = loop_mod.get("cart_pole")
     s = scenarios.load("cart_pole_regulation")
-    model = loop.plant(loop.values(s, "standard", cp_fmus))
+    model = run_parts.models(loop).plant(loop.values(s, "standard", cp_fmus))
     rng = np.random.default_rng(4)
     for _ in range(50):
         x0 = np.concatenate([rng.uniform(-1.2, 1.2, 1), rng.uniform(-2, 2, 1),

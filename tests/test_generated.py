@@ -9,6 +9,7 @@ from fmpy.validation import validate_fmu
 
 from cosim import systems as loop_mod
 from cosim.running import reference
+from cosim.running import parts as run_parts
 from cosim import scenarios
 from cosim.fmus.build import build_fmus
 from cosim.core.master import CoSimulation, MasterError
@@ -160,7 +161,7 @@ def test_energy_budget_and_stalled_estimate_equal_the_hand_derivation():
         s = scenarios.load(name)
         d = hand_iwip.scenario_design(s)
         b = energy_budget(s)
-        x0 = s.loop.initial_state(s.loop.values(s, "adaptive", default_fmus(s.loop)))
+        x0 = run_parts.models(s.loop).initial_state(s.loop.values(s, "adaptive", default_fmus(s.loop)))
         np.testing.assert_allclose(b["state"], d.Hd(*x0) - d.Hd_min(), rtol=1e-12)
         np.testing.assert_allclose(b["well"], -2 * d.a, rtol=1e-12)
         if s.loop.values(s, "adaptive", default_fmus(s.loop))["controller"]["phi"] == 3:
@@ -176,6 +177,6 @@ def test_running_the_iwip_imports_no_sympy():
 
     code = ("import sys; from cosim import cli, scenarios; from cosim.running import runner; "
             "from cosim.systems import iwip; "
-            "s = scenarios.load('sim2'); s.loop.model; "
+            "from cosim.running import parts; s = scenarios.load('sim2'); parts.models(s.loop); "
             "sys.exit(1 if 'sympy' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -18,6 +18,7 @@ from fmpy.validation import validate_fmu
 from lxml import etree
 
 from cosim.running import external
+from cosim.running import parts as run_parts
 from cosim import scenarios
 from cosim.fmus import ssp
 from cosim.core.loop import read_interface
@@ -216,8 +217,8 @@ def _fmpy_schedule(scenario, fmus, times):
     """``(q1, theta_hat)`` after each step of fmpy's SSP schedule, emulated with our plant
     and controller functions for the adaptive run of ``scenario``: every connector starts at
     0, each FMU steps with the connector values, then publishes its outputs."""
-    law, plant, x = scenario.loop.model(scenario, "adaptive", fmus)
-    integ = scenario.loop.integrator(plant)
+    law, plant, x = run_parts.model(scenario.loop, scenario, "adaptive", fmus)
+    integ = run_parts.models(scenario.loop).integrator(plant)
     u_conn, x_conn = 0.0, (0.0,) * 4
     q1, theta_hat = [], []
     for t in times:
@@ -251,8 +252,8 @@ def test_master_without_initial_exchange(fmus, sim2):
     torque is the law at x(0) instead."""
     starts = {v.name: float(v.start) for v in read_model_description(fmus["AdaptiveIDAPBC"])
               .modelVariables if v.causality == "input"}
-    law, plant, x = sim2.loop.model(sim2, "adaptive", fmus)
-    integ = sim2.loop.integrator(plant)
+    law, plant, x = run_parts.model(sim2.loop, sim2, "adaptive", fmus)
+    integ = run_parts.models(sim2.loop).integrator(plant)
     x_in = tuple(starts[n] for n in ("q1", "q2", "p1", "p2"))
     q1, u = [x[0]], []
     for k in range(50):
@@ -268,7 +269,7 @@ def test_master_without_initial_exchange(fmus, sim2):
     assert data["u"][0] == 0.0
     np.testing.assert_allclose(data["u"], u, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(data["q1"], q1, rtol=1e-12, atol=1e-15)
-    law0, _, x0 = sim2.loop.model(sim2, "adaptive", fmus)
+    law0, _, x0 = run_parts.model(sim2.loop, sim2, "adaptive", fmus)
     with_exchange = closed_loop(sim2, "adaptive", fmus, order="jacobi").run(STEP, STEP).merged()
     assert abs(law0.outputs(0.0, *x0)[0]) > 0.1
     np.testing.assert_allclose(with_exchange["u"][0], law0.outputs(0.0, *x0)[0], rtol=1e-12)

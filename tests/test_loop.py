@@ -9,6 +9,7 @@ from fmpy import read_model_description
 
 from cosim import systems as loop_mod
 from cosim import scenarios
+from cosim.running import parts as run_parts
 from cosim.systems.iwip import LOOP
 from cosim.running.runner import simulate
 from tests import hand_iwip
@@ -91,7 +92,7 @@ def test_uncertainty_D11_sets_the_plants_dM(fmus):
     """The structured dM of thesis 4.5 with c = (m1 + m2)/(m2 + m3) from the design's Md."""
     s = scenarios.load("sim6")
     plant = LOOP.parameters(s, "adaptive", fmus)["plant"]
-    law = LOOP.law(LOOP.values(s, "adaptive", fmus))
+    law = run_parts.models(LOOP).law(LOOP.values(s, "adaptive", fmus))
     (m1, m2), (_, m3) = hand_iwip.scenario_design(s, fmus=fmus).Md
     c = (m1 + m2) / (m2 + m3)
     np.testing.assert_allclose([plant["dM11"], plant["dM12"], plant["dM22"]],

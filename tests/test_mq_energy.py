@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from cosim import scenarios
+from cosim.running import parts as run_parts
 from cosim.running.runner import simulate
 from tests.test_cosim import certificate_residual
 
@@ -70,7 +71,7 @@ def test_the_plants_energy_balance(built, system):
     fmus = built(system)
     data, res = simulate(s, "standard", fmus)
     assert res.status == "ok"
-    model = s.loop.plant(s.loop.values(s, "standard", fmus))
+    model = run_parts.models(s.loop).plant(s.loop.values(s, "standard", fmus))
     dH = np.diff(data["H"])
     supplied = data["u"][:-1] * np.diff(data["q2"])
     lost = _friction_loss(model, data, s.parameters["plant"][friction])

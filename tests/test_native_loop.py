@@ -13,6 +13,7 @@ from cosim import scenarios
 from cosim.core import bindings, native_loop, steploop
 from cosim.core.pool import pool
 from cosim.core.master import C_LOOP, JACOBI, PYTHON_LOOP, CoSimulation, MasterError
+from cosim.running import parts as run_parts
 
 THESIS = [n for n in scenarios.available() if scenarios.load(n).system == "iwip"]
 OTHERS = [n for n in scenarios.available() if scenarios.load(n).system != "iwip"]
@@ -37,8 +38,8 @@ def _assert_same(results):
 def _scenario_runs(name, fmus, stop=2.0, order=None):
     s = scenarios.load(name)
     for run in s.runs:
-        sim = s.loop.cosimulation(s, run, fmus, order)
-        res = _both(sim, min(stop, s.stop), s.step, s.loop.stop_when)
+        sim = CoSimulation.of(s.loop, s, run, fmus, order)
+        res = _both(sim, min(stop, s.stop), s.step, run_parts.models(s.loop).stop_when)
         _assert_same(res)
         yield run, res[C_LOOP]
 
@@ -87,7 +88,7 @@ def test_fmu_errors_give_the_python_loops_status_and_message(native_fmus):
     adaptation gain so large that the plant's state leaves its range in the third step: the
     same error rows and messages."""
     s = scenarios.load("sim2")
-    sim = s.loop.cosimulation(s, "adaptive", native_fmus)
+    sim = CoSimulation.of(s.loop, s, "adaptive", native_fmus)
     stiff = copy.deepcopy(sim.parameters)
     stiff["plant"]["r2"] = 1e5
     res = _both(sim, 1.0, 1e-3, parameters=stiff)
@@ -107,7 +108,7 @@ def test_reused_fmus_give_the_runs_of_fresh_ones(native_fmus, monkeypatch):
     and each result equals a run with freshly instantiated FMUs bit for bit."""
     pool().clear()
     s = scenarios.load("sim3")
-    a = s.loop.cosimulation(s, "adaptive", native_fmus)
+    a = CoSimulation.of(s.loop, s, "adaptive", native_fmus)
     b = dataclasses.replace(a, parameters=copy.deepcopy(a.parameters))
     b.parameters["plant"]["q1_0"] = -0.4
     fresh = [sim.run(3.0, 1e-3).merged() for sim in (a, b)]
@@ -125,7 +126,7 @@ def test_reused_fmus_give_the_runs_of_fresh_ones(native_fmus, monkeypatch):
 def test_the_c_loop_can_run_pythonfmu_fmus_when_asked(fmus):
     """``step_loop="c"`` with the pythonfmu pair: the same results; ``auto`` keeps Python."""
     s = scenarios.load("sim2")
-    sim = s.loop.cosimulation(s, "adaptive", fmus)
+    sim = CoSimulation.of(s.loop, s, "adaptive", fmus)
     _assert_same(_both(sim, 1.0, 1e-3))
     comps = {name: bindings.Component(name, path) for name, path in sim.fmus.items()}
     try:
@@ -143,7 +144,7 @@ def test_without_a_compiler_auto_falls_back_and_c_says_why(native_fmus, monkeypa
 
     monkeypatch.setattr(native_loop, "library", missing)
     s = scenarios.load("sim2")
-    sim = s.loop.cosimulation(s, "adaptive", native_fmus)
+    sim = CoSimulation.of(s.loop, s, "adaptive", native_fmus)
     with pytest.warns(UserWarning, match="needs CMake.*Python step loop runs instead"):
         assert sim.run(0.01, 1e-3).status == "ok"
     with warnings.catch_warnings():
@@ -174,7 +175,7 @@ def test_the_floor_times_the_bare_calls_and_reports_a_failing_one(native_fmus):
     """CoSimulation.floor: 1000 steps of the pair's bare FMI calls take a positive time
     (the bench's C floor row); a plant whose step fails (r2 = 1e5) fails the floor."""
     s = scenarios.load("sim2")
-    sim = s.loop.cosimulation(s, "adaptive", native_fmus)
+    sim = CoSimulation.of(s.loop, s, "adaptive", native_fmus)
     assert 0.0 < sim.floor(1.0, 1e-3) < 1.0
     stiff = copy.deepcopy(sim.parameters)
     stiff["plant"]["r2"] = 1e5
@@ -192,9 +193,9 @@ def test_the_settling_event_ends_both_loops_at_the_same_point(native_fmus):
     s = scenarios.load("sim3")
     spec = certificate.settle_spec(s)
     event = sweep.settle_event(spec, {"plant.q1_0": 0.2}, 20.0, s.step)
-    sim = s.loop.cosimulation(s, "adaptive", native_fmus)
+    sim = CoSimulation.of(s.loop, s, "adaptive", native_fmus)
     res = {mode: dataclasses.replace(sim, step_loop=mode).run(
-        20.0, s.step, stop_when=s.loop.stop_when, settle_when=event)
+        20.0, s.step, stop_when=run_parts.models(s.loop).stop_when, settle_when=event)
         for mode in (PYTHON_LOOP, C_LOOP)}
     _assert_same(res)
     assert res[C_LOOP].status == "settled" and 0 < res[C_LOOP].steps < 20000

@@ -9,6 +9,7 @@ import pytest
 
 from cosim.core import metrics
 from cosim.running import reference
+from cosim.running import parts as run_parts
 from cosim import scenarios
 from cosim.running.reference import make_law
 from cosim.studies.report import energy_budget, stalled_estimate
@@ -46,7 +47,7 @@ def test_every_scenario_file_loads_with_the_thesis_values():
         assert values["controller"]["phi"] == phi
         if K is not None:
             assert values["controller"]["K"] == K and s.loop.true_theta(s, default_fmus(s.loop)) == theta
-        assert s.loop.initial_state(values) == (0.2, 0.0, 0.0, 0.0)
+        assert run_parts.models(s.loop).initial_state(values) == (0.2, 0.0, 0.0, 0.0)
     assert scenarios.load("sim8").parameters["controller"]["theta_hat_0"] == -25.0
     assert scenarios.load("sim9").parameters["controller"]["theta_hat_0"] == 25.0
 

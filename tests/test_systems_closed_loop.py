@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from cosim.core import metrics
+from cosim.running import parts as run_parts
 from cosim import scenarios
 from cosim.running.runner import simulate
 from tests.test_cosim import certificate_residual
@@ -59,7 +60,7 @@ def outcome(system_fmus):
             s = scenarios.load(name)
             data, res = simulate(s, run, system_fmus)
             cache[name, run] = metrics.compute(data, s.loop.true_theta(s, system_fmus),
-                                               res.status, s.loop.target)
+                                               res.status, run_parts.models(s.loop).target)
         return cache[name, run]
     return get
 

@@ -7,6 +7,7 @@ from scipy.integrate import solve_ivp
 
 from cosim import scenarios
 from cosim.core import metrics
+from cosim.running import parts as run_parts
 from cosim.running.runner import simulate
 
 
@@ -18,7 +19,7 @@ def tora_fmus(described_fmus):
 def _run(fmus, name, run):
     s = scenarios.load(name)
     data, res = simulate(s, run, fmus)
-    return data, metrics.compute(data, s.loop.true_theta(s, fmus), res.status, s.loop.target)
+    return data, metrics.compute(data, s.loop.true_theta(s, fmus), res.status, run_parts.models(s.loop).target)
 
 
 def test_regulation_as_measured(tora_fmus):
@@ -49,7 +50,7 @@ def test_the_plant_step_against_solve_ivp(tora_fmus):
 
     loop = loop_mod.get("tora")
     s = scenarios.load("tora_regulation")
-    model = loop.plant(loop.values(s, "standard", tora_fmus))
+    model = run_parts.models(loop).plant(loop.values(s, "standard", tora_fmus))
     rng = np.random.default_rng(4)
     for _ in range(50):
         x0 = np.concatenate([rng.uniform(-0.05, 0.05, 1), rng.uniform(-3, 3, 1),
@@ -74,7 +75,7 @@ def test_the_plant_step_at_the_scenarios_fastest_states(tora_fmus, name):
     for run in s.runs:
         data, res = simulate(s, run, tora_fmus, stop=3.0)
         assert res.status == "ok" and np.max(np.abs(data["dq2"])) > 100.0
-        model = loop.plant(loop.values(s, run, tora_fmus))
+        model = run_parts.models(loop).plant(loop.values(s, run, tora_fmus))
         x = np.column_stack([data[k] for k in ("q1", "q2", "p1", "p2")])
         for k in np.argsort(-np.abs(data["dq2"]))[:30]:
             t, u = data["time"][k], data["u"][k]

@@ -1,11 +1,13 @@
 """The closed loop as data: what the master, the engines, the SSP export, the sweeps, the
 references and the report all consume.
 
-A :class:`ClosedLoop` holds the components and the FMU each instantiates, the FMU build
-scripts per FMI version, the connections, the signals to record, the condition that ends a
-run early, the runs a scenario is simulated with (``standard``, ``adaptive``), how a
-scenario's ``[uncertainty]`` values become component parameters, which parameter the
-adaptive law estimates, and the model functions the monolithic references call.
+A :class:`ClosedLoop` holds the components and the FMU each instantiates, the connections,
+the signals to record, the runs a scenario is simulated with (``standard``, ``adaptive``),
+how a scenario's ``[uncertainty]`` values become component parameters and which parameter
+the adaptive law estimates. What only a layer above reads (the build inputs, the reference
+models, the labels) is in the loop's ``parts``, keyed by that layer, which reads it into its
+own dataclass (:mod:`cosim.fmus.parts`, :mod:`cosim.running.parts`,
+:mod:`cosim.studies.parts`).
 
 Parameter names, types and defaults are not listed here: they are read from the FMUs' own
 model descriptions (:meth:`ClosedLoop.interface`), so an FMU parameter is a scenario
@@ -14,10 +16,9 @@ interface take the FMUs (``{model: path}``), which the caller builds or finds
 (:func:`cosim.fmus.build.ensure_fmus`). The loops themselves are made in
 :mod:`cosim.systems`.
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from cosim.core import fmi
-from cosim.core.master import GAUSS_SEIDEL, CoSimulation
 
 
 class LoopError(ValueError):
@@ -82,7 +83,7 @@ def read_interface(path):
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """One closed loop of FMUs and everything the tools need to know about it.
+    """One closed loop of FMUs: its wiring, runs and scenario mapping, as data.
 
     Parameters
     ----------
@@ -92,16 +93,10 @@ class ClosedLoop:
         Name of the connected system (the SSP ``System``).
     components : dict
         ``{component: model}``, e.g. ``{"plant": "IWIPPlant", ...}``, in stepping order.
-    scripts : dict
-        ``{fmi_version: {model: script path}}``: the pythonfmu/pythonfmu3 FMU scripts.
-    slave_files : dict
-        ``{model: [paths]}``: files and packages each FMU carries besides its FMI binding.
     connections : tuple of (str, str)
         ``("plant.q1", "controller.q1")`` pairs in Gauss-Seidel resolution order.
     record : dict
         ``{component: (output, ...)}``: the signals engines sample and CSVs list first.
-    stop_when : tuple or None
-        ``(component, output, limit)``: a run ends early once ``|output| > limit``.
     runs : dict
         ``{run: {component: {parameter: value}}}`` set on top of the scenario per run; with
         ``estimating`` and ``standard`` also ``rates``, the standard run with
@@ -115,49 +110,22 @@ class ClosedLoop:
     estimate : tuple or None
         ``(component.selector, {code: "component.parameter" or "uncertainty.name"})``: the
         true value of what the adaptive law estimates, by the selector's value.
-    law, plant, initial_state : callable
-        Model functions for the monolithic references: ``law(values)`` the controller
-        object, ``plant(values)`` the plant's parameter object, ``initial_state(values)``.
-    rhs, integrator : callable
-        The plant model's ``rhs(t, x, u, params)`` and integrator class.
-    floor : dict
-        ``{component: (model, script)}``: no-op FMUs with the same interfaces (bench floor).
-    target : dict
-        ``{output: value}``: the equilibrium of the recorded coordinates (0 where not given),
-        from which the metrics measure them.
-    estimate_labels : dict
-        ``{regressor code: axis label}`` of the estimate in figures (what theta is, its unit).
-    native_models : dict
-        ``{model: {"c": path, "module": path}}``: the generated C model of each FMU and its
-        generated Python module (whose tables name the variables' roles), for the native
-        build (:mod:`cosim.fmus.native`); empty when the loop has none.
-    rim : callable or None
-        ``rim(values)``: the plant state at the rim of the closed-loop energy's well (the
-        lowest saddle of Hd the trajectory must not pass), for the energy budget.
+    parts : dict
+        ``{layer key: {field: value}}``: what a layer above reads of the loop, opaque here
+        (the build inputs :mod:`cosim.fmus.parts`, the reference models and presentation
+        :mod:`cosim.running.parts`, the analysis :mod:`cosim.studies.parts`).
     """
 
     name: str
     system: str
     components: dict
-    scripts: dict
-    slave_files: dict
     connections: tuple
     record: dict
-    stop_when: tuple = None
     runs: dict = field(default_factory=lambda: {"default": {}})
     unused: dict = field(default_factory=dict)
     uncertainty: dict = field(default_factory=dict)
     estimate: tuple = None
-    law: object = None
-    plant: object = None
-    initial_state: object = None
-    rhs: object = None
-    integrator: object = None
-    floor: dict = field(default_factory=dict)
-    target: dict = field(default_factory=dict)
-    estimate_labels: dict = field(default_factory=dict)
-    rim: object = None
-    native_models: dict = field(default_factory=dict)
+    parts: dict = field(default_factory=dict)
 
     def __post_init__(self):
         # a loop that offers "estimating" (the laws fed the measured angles and rates) also
@@ -171,14 +139,14 @@ class ClosedLoop:
                 object.__setattr__(self, "unused", {**self.unused,
                                                     RATES: self.unused[STANDARD]})
 
+    def with_part(self, key, **values):
+        """This loop with ``values`` added to or replacing the fields of its part ``key``."""
+        return replace(self, parts={**self.parts, key: {**self.parts.get(key, {}), **values}})
+
     # -- FMUs ------------------------------------------------------------------------------
     def component_fmus(self, fmus):
         """``{component: FMU path}`` from ``{model: FMU path}``."""
         return {comp: fmus[model] for comp, model in self.components.items()}
-
-    def target_state(self):
-        """The equilibrium ``(q*, p = 0)`` in the order of the plant's recorded state."""
-        return tuple(float(self.target.get(name, 0.0)) for name in self.record["plant"])
 
     def interface(self, fmus):
         """``{component: {name: Variable}}``: parameters and inputs from the model
@@ -266,19 +234,6 @@ class ClosedLoop:
         if table == "uncertainty":
             return float(scenario.uncertainty.get(pname, 0.0))
         return float(values[table][pname])
-
-    # -- models for the references and the analysis --------------------------------------------
-    def model(self, scenario, run, fmus):
-        """``(law, plant parameters, initial state)`` of ``run`` for the references."""
-        values = self.values(scenario, run, fmus)
-        return self.law(values), self.plant(values), self.initial_state(values)
-
-    # -- the co-simulation -------------------------------------------------------------------
-    def cosimulation(self, scenario, run, fmus, order=None):
-        """The :class:`~cosim.core.master.CoSimulation` of ``run`` of ``scenario``."""
-        return CoSimulation(fmus=self.component_fmus(fmus), connections=list(self.connections),
-                            parameters=self.parameters(scenario, run, fmus),
-                            order=order or GAUSS_SEIDEL)
 
     def typed_parameters(self, scenario, run, fmus):
         """``[(component, name, type, value)]``: :meth:`parameters` with their FMI types

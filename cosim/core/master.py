@@ -65,6 +65,13 @@ class CoSimulation:
     initial_exchange: bool = True
     step_loop: str = AUTO
 
+    @classmethod
+    def of(cls, loop, scenario, run, fmus, order=None):
+        """The co-simulation of ``run`` of ``scenario`` on ``loop``
+        (:class:`~cosim.core.loop.ClosedLoop`) with ``fmus`` (``{model: path}``)."""
+        return cls(fmus=loop.component_fmus(fmus), connections=list(loop.connections),
+                   parameters=loop.parameters(scenario, run, fmus), order=order or GAUSS_SEIDEL)
+
     def run(self, stop, step, start=0.0, progress=None, stop_when=None, reuse=False,
             settle_when=None):
         """Co-simulate from ``start`` to ``stop`` [s] with communication step ``step`` [s].

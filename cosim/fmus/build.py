@@ -26,6 +26,7 @@ except ImportError:
 import fmu_src
 from cosim import systems
 from cosim.core.fmi import model_description
+from cosim.fmus import parts as fmu_parts
 from cosim.fmus.native import TOOL as NATIVE_TOOL
 from cosim.fmus.native import NativeBuildError, build_native_fmu, sources
 from cosim.fmus.native import sources as native_sources
@@ -68,13 +69,14 @@ def _check_version(fmi, runtime="python"):
 def project_files(name=None, fmi=2, loop=None):
     """Files bundled into FMU ``name``: the FMI binding, the slave logic, the models."""
     _check_version(fmi)
-    return _BINDING[fmi] + list(_loop(loop).slave_files.get(name, []))
+    return _BINDING[fmi] + list(fmu_parts.sources(_loop(loop)).slave_files.get(name, []))
 
 
 def fmu_paths(out_dir=DEFAULT_DIR, fmi=2, loop=None):
     """``{model: path}`` of the loop's FMUs in ``out_dir``."""
     _check_version(fmi)
-    return {name: Path(out_dir) / f"{name}.fmu" for name in _loop(loop).scripts[fmi]}
+    return {name: Path(out_dir) / f"{name}.fmu"
+            for name in fmu_parts.sources(_loop(loop)).scripts[fmi]}
 
 
 def _builder(fmi):
@@ -101,7 +103,7 @@ def build_fmus(out_dir=DEFAULT_DIR, names=None, scripts=None, fmi=2, loop=None,
     loop = _loop(loop)
     if runtime == "native":
         return _build_native(out_dir, names, loop, fmi=fmi)
-    scripts = scripts or loop.scripts[fmi]
+    scripts = scripts or fmu_parts.sources(loop).scripts[fmi]
     builder = _builder(fmi)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -138,7 +140,7 @@ def _build_native(out_dir, names, loop, noop=False, fmi=2):
     out_dir.mkdir(parents=True, exist_ok=True)
     built = {}
     try:
-        for name in names or loop.scripts[fmi]:
+        for name in names or fmu_parts.sources(loop).scripts[fmi]:
             sources(loop, name, fmi)
             tmp = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{name}.python"))
             try:
@@ -185,7 +187,7 @@ def stale_fmus(out_dir=DEFAULT_DIR, fmi=2, loop=None, runtime="python"):
             stale[name] = (f"a {'native' if built_native else 'pythonfmu'} FMU where the "
                            f"{runtime} runtime is wanted")
             continue
-        sources = [loop.scripts[fmi][name]]
+        sources = [fmu_parts.sources(loop).scripts[fmi][name]]
         for f in project_files(name, fmi, loop):
             sources += list(f.glob("*.py")) if f.is_dir() else [f]
         if runtime == "native":
@@ -227,9 +229,10 @@ def default_fmus(loop, fmus=None, fmi=2):
 def build_floor(out_dir, loop=None):
     """The loop's no-op FMUs (same interfaces, no computation); ``{component: path}``."""
     loop = _loop(loop)
-    scripts = {model: script for model, script in loop.floor.values()}
+    floor = fmu_parts.sources(loop).floor
+    scripts = {model: script for model, script in floor.values()}
     built = build_fmus(out_dir, scripts=scripts, loop=loop)
-    return {comp: built[model] for comp, (model, _) in loop.floor.items()}
+    return {comp: built[model] for comp, (model, _) in floor.items()}
 
 
 def stderr_log(message):

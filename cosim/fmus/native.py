@@ -31,6 +31,7 @@ from fmpy.build import create_cmake_settings
 
 import fmu_src
 from cosim.core import fmi
+from cosim.fmus import parts as fmu_parts
 from cosim.systems.generated import _module
 from fmu_src.adaptive_law import INPUT_COORDINATES
 from fmu_src.fmu_common import MAX_STATE
@@ -59,10 +60,11 @@ class NativeBuildError(RuntimeError):
 
 def sources(loop, model, fmi=2):
     """The files a native FMU of ``model`` is compiled from (for staleness checks)."""
-    if model not in loop.native_models:
+    native_models = fmu_parts.sources(loop).native_models
+    if model not in native_models:
         raise NativeBuildError(f"closed loop {loop.name!r} has no generated C model of "
                                f"{model} (regenerate it: idapbc generate SYSTEM)")
-    files = loop.native_models[model]
+    files = native_models[model]
     return [files["c"], files["module"], NATIVE_SRC / BINDING[fmi],
             *(NATIVE_SRC / f for f in WRAPPER)]
 

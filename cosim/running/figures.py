@@ -11,6 +11,8 @@ import subprocess
 import sys
 import threading
 
+from cosim.running import parts as run_parts
+
 #: theta_hat's label when the closed loop names none for the regressor (phi = 0: nothing).
 NO_ESTIMATE = r"$\hat\theta$ [-]"
 
@@ -28,8 +30,9 @@ def figure_text(scenario):
     """What the figure takes from a scenario, as plain data: ``{"title", "thesis", "phi",
     "estimate_label"}`` (``phi`` the controller's regressor code, 0 when not set)."""
     phi = int(scenario.parameters.get("controller", {}).get("phi", 0))
+    labels = run_parts.models(scenario.loop).estimate_labels
     return {"title": scenario.title or scenario.name, "thesis": scenario.thesis, "phi": phi,
-            "estimate_label": scenario.loop.estimate_labels.get(phi, NO_ESTIMATE)}
+            "estimate_label": labels.get(phi, NO_ESTIMATE)}
 
 
 @contextlib.contextmanager

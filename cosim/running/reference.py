@@ -14,6 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from cosim.fmus.build import default_fmus
+from cosim.running import parts as run_parts
 from fmu_src.adaptive_law import U
 
 RTOL, ATOL = 1e-12, 1e-14
@@ -22,7 +23,8 @@ FIELDS = ("q1", "q2", "p1", "p2", "theta_hat", "u")
 
 def make_law(scenario, run, fmus=None):
     """The controller of ``scenario`` for ``run`` (``"standard"`` or ``"adaptive"``)."""
-    return scenario.loop.model(scenario, run, default_fmus(scenario.loop, fmus))[0]
+    return run_parts.model(scenario.loop, scenario, run,
+                           default_fmus(scenario.loop, fmus))[0]
 
 
 def _table(t, z, law):
@@ -38,8 +40,9 @@ def continuous(scenario, run, stop=None, step=None, fmus=None):
     """Continuous closed loop sampled at the communication points ``0, h, ..., stop``."""
     stop = scenario.stop if stop is None else stop
     step = scenario.step if step is None else step
-    law, params, x0 = scenario.loop.model(scenario, run, default_fmus(scenario.loop, fmus))
-    rhs = scenario.loop.rhs
+    law, params, x0 = run_parts.model(scenario.loop, scenario, run,
+                                      default_fmus(scenario.loop, fmus))
+    rhs = run_parts.models(scenario.loop).rhs
     n = int(round(stop / step))
     t_eval = np.arange(n + 1) * step
 
@@ -57,8 +60,9 @@ def zero_order_hold(scenario, run, stop=None, step=None, fmus=None):
     """Sampled-data closed loop: ``u_k`` held on ``[t_k, t_k + h)``, plant by ``solve_ivp``."""
     stop = scenario.stop if stop is None else stop
     step = scenario.step if step is None else step
-    law, params, x0 = scenario.loop.model(scenario, run, default_fmus(scenario.loop, fmus))
-    rhs = scenario.loop.rhs
+    law, params, x0 = run_parts.model(scenario.loop, scenario, run,
+                                      default_fmus(scenario.loop, fmus))
+    rhs = run_parts.models(scenario.loop).rhs
     n = int(round(stop / step))
     z = np.zeros((5, n + 1))
     x = np.array(x0, dtype=float)
@@ -81,8 +85,9 @@ def direct_loop(scenario, run, stop=None, step=None, fmus=None):
     in a Python loop in Gauss-Seidel order. Returns the table of :func:`continuous`."""
     stop = scenario.stop if stop is None else stop
     step = scenario.step if step is None else step
-    law, params, x0 = scenario.loop.model(scenario, run, default_fmus(scenario.loop, fmus))
-    integ = scenario.loop.integrator(params)
+    law, params, x0 = run_parts.model(scenario.loop, scenario, run,
+                                      default_fmus(scenario.loop, fmus))
+    integ = run_parts.models(scenario.loop).integrator(params)
     n = int(round(stop / step))
     z = np.zeros((6, n + 1))
     x = tuple(float(v) for v in x0)

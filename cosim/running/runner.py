@@ -8,9 +8,10 @@ from pathlib import Path
 
 from cosim.core import fmi
 from cosim.core import metrics as metrics_mod
-from cosim.core.master import GAUSS_SEIDEL, MasterError
+from cosim.core.master import GAUSS_SEIDEL, CoSimulation, MasterError
 from cosim.core.results import sample, write_csv, write_json
 from cosim.fmus.build import DEFAULT_DIR, default_fmus, ensure_fmus, stderr_log
+from cosim.running import parts as run_parts
 from cosim.running.figures import FigureWorker, children_ignore_sigint, figure_text
 
 __all__ = ["DEFAULT_ROWS", "DeferredInterrupt", "FigureWorker", "Progress",
@@ -40,7 +41,7 @@ def output_stride(step, stop, output_interval=None):
 
 def closed_loop(scenario, run, fmus, order=GAUSS_SEIDEL):
     """The :class:`~cosim.core.master.CoSimulation` of ``scenario`` with controller ``run``."""
-    return scenario.loop.cosimulation(scenario, run, fmus, order)
+    return CoSimulation.of(scenario.loop, scenario, run, fmus, order)
 
 
 class DeferredInterrupt:
@@ -165,10 +166,11 @@ def simulate(scenario, run, fmus=None, step=None, stop=None, order=GAUSS_SEIDEL,
     """
     fmus = default_fmus(scenario.loop, fmus)
     sim = closed_loop(scenario, run, fmus, order)
+    if stop_when is _LOOP_DEFAULT:
+        stop_when = run_parts.models(scenario.loop).stop_when
     res = sim.run(stop=scenario.stop if stop is None else stop,
                   step=scenario.step if step is None else step, progress=progress,
-                  stop_when=scenario.loop.stop_when if stop_when is _LOOP_DEFAULT
-                  else stop_when, reuse=True, settle_when=settle_when)
+                  stop_when=stop_when, reuse=True, settle_when=settle_when)
     return res.merged(), res
 
 
@@ -206,6 +208,7 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
     fmus = ensure_fmus(fmu_dir, fmi, loop=scenario.loop, log=stderr_log, runtime=runtime)
     target = Path(out_dir) / scenario.name
     theta = scenario.loop.true_theta(scenario, fmus)
+    equilibrium = run_parts.models(scenario.loop).target
     first = ("time",) + tuple(name for _, name in scenario.loop.recorded())
     results, written, mets, status, t0 = {}, {}, {}, "ok", time.perf_counter()
     cosim_s = 0.0
@@ -225,9 +228,9 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
                 data, res = simulate(scenario, run, fmus, step, stop, order, progress)
             cosim_s += time.perf_counter() - t1
             results[run], written[run] = data, sample(data, stride)
-            bands = metrics_mod.coordinate_bands(data, scenario.loop.target, units)
+            bands = metrics_mod.coordinate_bands(data, equilibrium, units)
             mets[run] = metrics_mod.compute(data, theta, status=res.status,
-                                            target=scenario.loop.target, bands=bands)
+                                            target=equilibrium, bands=bands)
             if res.message:
                 mets[run]["message"] = res.message
             if res.status == "error":

@@ -23,7 +23,9 @@ import numpy as np
 from cosim.core.metrics import BAND, FALLEN_ANGLE
 from cosim.core.results import write_json
 from cosim.fmus.build import default_fmus
+from cosim.running import parts as run_parts
 from cosim.scenarios import SCENARIO_DIR
+from cosim.studies import parts as study_parts
 from cosim.studies.sweep import cluster, run_sweep
 from fmu_src.adaptive_law import HD
 
@@ -39,8 +41,8 @@ class Energy:
 
     def __init__(self, scenario, run="adaptive", fmus=None):
         self.fmus = default_fmus(scenario.loop, fmus)
-        self.law, _, x0 = scenario.loop.model(scenario, run, self.fmus)
-        self.x0, self.eq = tuple(x0), scenario.loop.target_state()
+        self.law, _, x0 = run_parts.model(scenario.loop, scenario, run, self.fmus)
+        self.x0, self.eq = tuple(x0), run_parts.target_state(scenario.loop)
         self._law = self.law.model.law
         self._H0 = self._law(0.0, *self.eq)[HD]
 
@@ -83,8 +85,9 @@ def level(scenario, boundary=FALLEN_ANGLE, E=None):
         if value < best:
             best, at = float(value), (q1, *point, *(0.0,) * n)
     rim = None
-    if scenario.loop.rim is not None:
-        rim = E(tuple(scenario.loop.rim(scenario.loop.values(scenario, "adaptive", E.fmus))))
+    at_rim = study_parts.analysis(scenario.loop).rim
+    if at_rim is not None:
+        rim = E(tuple(at_rim(scenario.loop.values(scenario, "adaptive", E.fmus))))
     c_star = min(best, rim) if rim is not None else best
     if not c_star > 0.0:
         raise CertificateError(f"{scenario.name}: Hd - Hd_min is {c_star:.6g} J on the "
@@ -142,10 +145,10 @@ def frozen_rate(scenario, theta_hat, fmus=None):
     the plant of the scenario; central differences of the generated ``rhs`` and law)."""
     from fmu_src.adaptive_law import U
 
-    law, params, _ = scenario.loop.model(scenario, "adaptive",
-                                         default_fmus(scenario.loop, fmus))
-    eq = np.array(scenario.loop.target_state(), dtype=float)
-    rhs, n, eps = scenario.loop.rhs, len(eq), 1e-7
+    law, params, _ = run_parts.model(scenario.loop, scenario, "adaptive",
+                                     default_fmus(scenario.loop, fmus))
+    eq = np.array(run_parts.target_state(scenario.loop), dtype=float)
+    rhs, n, eps = run_parts.models(scenario.loop).rhs, len(eq), 1e-7
 
     def f(x):
         return np.array(rhs(0.0, x, law.control(0.0, *x, theta_hat)[U], params))

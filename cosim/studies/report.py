@@ -16,8 +16,10 @@ import tomllib
 from cosim import scenarios
 from cosim.core.metrics import METRICS
 from cosim.fmus.build import DEFAULT_DIR, default_fmus
+from cosim.running import parts as run_parts
 from cosim.running.runner import run_scenario
 from cosim.studies import claims
+from cosim.studies import parts as study_parts
 from cosim.studies.certificate import Energy
 from cosim.studies.claims import (NOT, NOT_JUDGED, PARTLY, REPRODUCED, VERDICTS, Quantity,
                                   source_name)
@@ -53,7 +55,8 @@ def energy_budget(scenario):
     theta = loop.true_theta(scenario, E.fmus) or 0.0
     state = E(E.x0)
     param = (E.law.theta_hat - theta) ** 2 / (2 * E.law.K)
-    well = (E(loop.rim(loop.values(scenario, "adaptive", E.fmus))) if loop.rim is not None
+    rim = study_parts.analysis(loop).rim
+    well = (E(rim(loop.values(scenario, "adaptive", E.fmus))) if rim is not None
             else float("nan"))
     return {"state": state, "parameter": param, "total": state + param, "well": well}
 
@@ -74,8 +77,8 @@ def stalled_estimate(scenario):
     -------
     float
     """
-    law = scenario.loop.model(scenario, "adaptive", default_fmus(scenario.loop))[0]
-    x = list(scenario.loop.target_state())
+    law = run_parts.model(scenario.loop, scenario, "adaptive", default_fmus(scenario.loop))[0]
+    x = list(run_parts.target_state(scenario.loop))
     slope = []
     for f in (lambda y: law.model.law(0.0, *y)[U_IDA], lambda y: law._phi(0.0, *y)):
         moved = list(x)

@@ -40,6 +40,7 @@ from cosim import scenarios, systems
 from cosim.core import metrics
 from cosim.core.results import _atomic_write, write_json
 from cosim.fmus.build import default_dir, default_fmus, ensure_fmus
+from cosim.running import parts as run_parts
 from cosim.running.runner import Progress, children_ignore_sigint, simulate
 
 SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
@@ -103,7 +104,8 @@ def axis_label(loop, key, fmus):
     unit = ""
     if table == "uncertainty":
         codes = {target: code for code, target in (loop.estimate or (None, {}))[1].items()}
-        found = re.search(r"\[(.+)\]$", loop.estimate_labels.get(codes.get(key), ""))
+        label = run_parts.models(loop).estimate_labels.get(codes.get(key), "")
+        found = re.search(r"\[(.+)\]$", label)
         unit = found.group(1) if found else ""
     else:
         var = loop.interface(fmus).get(table, {}).get(name)
@@ -240,7 +242,8 @@ def evaluate(task, blobs):
         data, res = simulate(s, task["run"], fmus,
                              settle_when=settle_event(task.get("settle"), task["point"],
                                                       s.stop, s.step))
-        m = metrics.compute(data, s.loop.true_theta(s, fmus), res.status, s.loop.target)
+        m = metrics.compute(data, s.loop.true_theta(s, fmus), res.status,
+                            run_parts.models(s.loop).target)
         row.update({k: m[k] for k in ("settling_time", "overshoot", "peak_u", "iae_q1",
                                       "final_theta_hat", "ultimate_bound_q1", "final_q2",
                                       "fallen_at", "tail_growth")})

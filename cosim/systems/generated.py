@@ -177,10 +177,11 @@ def _loop_for(path, stamp, gen_dir):
                            system=f"{runtime.class_prefix(s.name)}ClosedLoop")
 
 
-def loop_from_files(files, name, system, **overrides):
+def loop_from_files(files, name, system, **extras):
     """The :class:`ClosedLoop` of a generated runtime (``files`` as :func:`layout`), built
-    from the generated modules alone (no sympy); ``overrides`` replace fields of the
-    loop (for example ``stop_when``)."""
+    from the generated modules alone (no sympy); ``extras`` (``{part: {field: value}}``,
+    parts ``"fmus"``, ``"running"``, ``"studies"``) are added to or replace the fields of
+    the loop's parts (for example ``running={"stop_when": ...}``)."""
 
     P, C = _module(files["plant"]), _module(files["controller"])
     plant_name, ctrl_name = P.NAME, C.NAME
@@ -218,19 +219,30 @@ def loop_from_files(files, name, system, **overrides):
                 if getattr(C, "ESTIMATOR", None) else ())
     project = [_SRC / "generated_slave.py", _SRC / "adaptive_law.py"]
     units = {name: unit for name, _, unit, _ in P.PARAMETERS}
-    fields = dict(
+    parts = {
+        "fmus": dict(
+            scripts=files["scripts"],
+            native_models={plant_name: {"c": files["c"][plant_name], "module": files["plant"]},
+                           ctrl_name: {"c": files["c"][ctrl_name],
+                                       "module": files["controller"]}} if "c" in files else {},
+            slave_files={plant_name: [*project, files["plant"]],
+                         ctrl_name: [*project, files["controller"]]}),
+        "running": dict(
+            law=law, plant=plant, initial_state=initial_state,
+            rhs=lambda t, x, u, model: model.rhs(t, *x, u), integrator=lambda model: model,
+            stop_when=None,
+            target={q: value for q, value in zip(state, P.EQUILIBRIUM) if value},
+            estimate_labels={code: _label(theta, units.get(theta))
+                             for code, _, theta in C.REGRESSORS}),
+        "studies": {}}
+    for part, values in extras.items():
+        parts[part] = {**parts.get(part, {}), **values}
+    return ClosedLoop(
         name=name, system=system,
         components=dict(zip(COMPONENTS, (plant_name, ctrl_name))),
-        scripts=files["scripts"],
-        native_models={plant_name: {"c": files["c"][plant_name], "module": files["plant"]},
-                       ctrl_name: {"c": files["c"][ctrl_name],
-                                   "module": files["controller"]}} if "c" in files else {},
-        slave_files={plant_name: [*project, files["plant"]],
-                     ctrl_name: [*project, files["controller"]]},
         connections=tuple((f"plant.{v}", f"controller.{v}") for v in state + measured)
         + tuple(("controller.u", f"plant.{u}") for u, *_ in P.INPUTS[:1]),
         record={"plant": state, "controller": ("u", "theta_hat", "Hd", "yd")},
-        stop_when=None,
         runs={**dict(zip(RUNS, ({"controller": {"adaptive": False}},
                                 {"controller": {"adaptive": True}}))),
               **({ESTIMATING: {"controller": {"adaptive": True, "law": 2,
@@ -238,13 +250,7 @@ def loop_from_files(files, name, system, **overrides):
                  if getattr(C, "ESTIMATOR", None) else {})},
         unused={"standard": {"controller.K", "controller.theta_hat_0"}},
         uncertainty=uncertainty, estimate=estimate if C.REGRESSORS else None,
-        law=law, plant=plant, initial_state=initial_state,
-        rhs=lambda t, x, u, model: model.rhs(t, *x, u), integrator=lambda model: model,
-        target={q: value for q, value in zip(state, P.EQUILIBRIUM) if value},
-        estimate_labels={code: _label(theta, units.get(theta))
-                         for code, _, theta in C.REGRESSORS})
-    fields.update(overrides)
-    return ClosedLoop(**fields)
+        parts=parts)
 
 
 def _label(theta, unit):

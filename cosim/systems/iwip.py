@@ -32,11 +32,11 @@ def _rim(values):
 
 LOOP = loop_from_files(
     SOURCES, name="iwip", system="IWIPClosedLoop",
-    stop_when=("plant", "q1", FALLEN_ANGLE),
-    estimate_labels={1: r"$\hat\theta$ of $A$ [N m]",
-                     2: r"$\hat\theta$ of $r_2$ [N m s/rad]",
-                     3: r"$\hat\theta$ of $D_{11}$ [1/(kg m$^2$)]"},
-    rim=_rim,
-    floor={"plant": ("NoopPlant", _SRC / "noop_plant.py"),
-           "controller": ("NoopController", _SRC / "noop_controller.py")},
+    fmus={"floor": {"plant": ("NoopPlant", _SRC / "noop_plant.py"),
+                    "controller": ("NoopController", _SRC / "noop_controller.py")}},
+    running={"stop_when": ("plant", "q1", FALLEN_ANGLE),
+             "estimate_labels": {1: r"$\hat\theta$ of $A$ [N m]",
+                                 2: r"$\hat\theta$ of $r_2$ [N m s/rad]",
+                                 3: r"$\hat\theta$ of $D_{11}$ [1/(kg m$^2$)]"}},
+    studies={"rim": _rim},
 )
