@@ -14,7 +14,7 @@ non-finite input refuses the step; nothing raises. Standard library only.
 import math
 
 from fmu_common import (AdaptiveLawState, guarded_initialization, guarded_outputs,
-                        guarded_step, MAX_STATE)
+                        guarded_step, MAX_STATE, message)
 from adaptive_law import GeneratedAdaptive, INERTIA_LAWS, PLACING_LAW, InertiaEstimatingLaw
 from adaptive_law import controller_outputs
 from adaptive_law import PARAMETERS as CONTROLLER_PARAMETERS
@@ -31,20 +31,20 @@ def _model(gen, slave):
     for name, *_ in gen.PARAMETERS:
         value = float(getattr(slave, name))
         if not math.isfinite(value):
-            raise ValueError(f"parameter {name} = {value!r} must be finite")
+            raise ValueError(message("parameter_not_finite", name=name, value=repr(value)))
         values[name] = value
     for name, rule in gen.RULES:
         if not _RULES[rule](values[name]):
-            raise ValueError(f"parameter {name} = {values[name]!r} must be {rule}")
+            raise ValueError(message("parameter_rule", name=name, value=repr(values[name]),
+                                     rule=rule))
     try:
         return gen.MODEL(**values)
     except (ZeroDivisionError, OverflowError, ValueError, TypeError):
         # a parameter-only subexpression is not finite (or not real): refused, as the
         # native runtime refuses it (controller.codegen.c)
         zeros = [name for name, value in values.items() if value == 0.0]
-        raise ValueError("the parameters give a division by zero or an overflow in the "
-                         "generated equations"
-                         + (f" (parameters at 0: {', '.join(zeros)})" if zeros else "")) from None
+        at_zero = message("parameters_at_zero", names=", ".join(zeros)) if zeros else ""
+        raise ValueError(message("division", zeros=at_zero)) from None
 
 
 def _conditions(model, labels, strict):
@@ -214,9 +214,9 @@ class GeneratedControllerLogic(AdaptiveLawState):
         if gen.MEASURED:
             if int(self.input_coordinates) not in (0, 1):
                 names = [name for name, *_ in gen.INPUTS]
-                raise ValueError(
-                    f"input_coordinates = {self.input_coordinates!r} must be 0 ("
-                    + ", ".join(names[:self._n]) + ") or 1 (" + ", ".join(names[self._n:]) + ")")
+                raise ValueError(message(
+                    "input_coordinates", value=repr(self.input_coordinates),
+                    states=", ".join(names[:self._n]), measured=", ".join(names[self._n:])))
             self._measured = int(self.input_coordinates) == 1
             self._from_measured = model.from_measured
         self._estimating = False
@@ -226,13 +226,11 @@ class GeneratedControllerLogic(AdaptiveLawState):
         if self._estimator_rows:
             law = int(self.law)
             if law not in (0,) + INERTIA_LAWS:
-                raise ValueError(f"law = {law!r} must be 0 (the regressor law), 1 or 2 (the "
-                                 "inertia-estimating laws)")
+                raise ValueError(message("law_choice", law=repr(law)))
             if law in INERTIA_LAWS and bool(self.adaptive):
                 if not self._measured:
-                    raise ValueError(f"law = {law} (the inertia-estimating law) needs the "
-                                     "measured rates: input_coordinates = 1, not "
-                                     f"{self.input_coordinates!r}")
+                    raise ValueError(message("law_needs_measured", law=str(law),
+                                             input_coordinates=repr(self.input_coordinates)))
                 self._estimating = True
                 names = [row[0][:-len("_hat_0")] for row in self._estimator_rows
                          if row[0].endswith("_hat_0")]
@@ -240,9 +238,7 @@ class GeneratedControllerLogic(AdaptiveLawState):
                     estimator = gen.ESTIMATOR_MODEL(**{n: float(getattr(self, n))
                                                        for n in gen.ESTIMATOR_MODEL.PARAMETERS})
                 except (ZeroDivisionError, OverflowError, ValueError, TypeError):
-                    raise ValueError("the parameters give a division by zero or an overflow "
-                                     "in the generated equations of the inertia-estimating "
-                                     "law") from None
+                    raise ValueError(message("estimator_division")) from None
                 return InertiaEstimatingLaw(
                     model, estimator,
                     float(self.estimator_gain),
@@ -276,8 +272,8 @@ class GeneratedControllerLogic(AdaptiveLawState):
             else:
                 out = law.outputs(self.time, *self._state()) + self._start_estimate
             if not math.isfinite(sum(out)):
-                self.log_error(f"{self.modelName}: outputs not finite for inputs "
-                               f"{self._used()}; u = 0 until the inputs are finite again")
+                self.log_error(f"{self.modelName}: "
+                               + message("outputs_not_finite", inputs=str(self._used())))
                 out = self._zeros
             self._out = out
         return out
@@ -311,9 +307,9 @@ class GeneratedControllerLogic(AdaptiveLawState):
         if self._estimating:
             if not math.isfinite(self._law.advance(current_time, step_size,
                                                    *self.inputs[self._n:])):
-                self.log_error(f"{self.modelName}: the inertia estimate would overflow at t "
-                               f"= {current_time:.6g} s for inputs {self._used()}; step "
-                               "refused")
+                self.log_error(f"{self.modelName}: " + message(
+                    "overflow", what="the inertia estimate", t=f"{current_time:.6g}",
+                    inputs=str(self._used())))
                 return False
             self.time = current_time + step_size
             self._out = None
@@ -321,8 +317,8 @@ class GeneratedControllerLogic(AdaptiveLawState):
         before = self._law.theta_hat
         if not math.isfinite(self._law.advance(current_time, step_size, *x)):
             self._law.theta_hat = before
-            self.log_error(f"{self.modelName}: theta_hat would overflow at t = "
-                           f"{current_time:.6g} s for inputs {self._used()}; step refused")
+            self.log_error(f"{self.modelName}: " + message(
+                "overflow", what="theta_hat", t=f"{current_time:.6g}", inputs=str(self._used())))
             return False
         self.time = current_time + step_size
         self._out = None

@@ -27,14 +27,15 @@ static int build_estimator(Instance *c, Data *law, char *why)
     char t[64], a[64], b[64];
     double lawv = d->rv[ESTIMATOR_VR[0]];
     if (lawv != 0.0 && lawv != 1.0 && lawv != 2.0) {
-        snprintf(why, MSG, "law = %d must be 0 (the regressor law), 1 or 2 (the "
-                 "inertia-estimating laws)", (int)lawv);
+        snprintf(t, sizeof t, "%d", (int)lawv);
+        snprintf(why, MSG, MSG_LAW_CHOICE, t);
         return 1;
     }
     if (lawv == 0.0 || d->rv[VR_ADAPTIVE] == 0.0) return 0;
     if (!law->measured) {
-        snprintf(why, MSG, "law = %d (the inertia-estimating law) needs the measured rates: "
-                 "input_coordinates = 1, not %d", (int)lawv, (int)d->rv[VR_INPUT_COORDINATES]);
+        snprintf(t, sizeof t, "%d", (int)lawv);
+        snprintf(a, sizeof a, "%d", (int)d->rv[VR_INPUT_COORDINATES]);
+        snprintf(why, MSG, MSG_LAW_NEEDS_MEASURED, t, a);
         return 1;
     }
     int placed = lawv == 2.0;
@@ -43,8 +44,7 @@ static int build_estimator(Instance *c, Data *law, char *why)
     double p[EST_MODEL_N_PARAMS > 0 ? EST_MODEL_N_PARAMS : 1];
     for (int i = 0; i < EST_MODEL_N_PARAMS; i++) p[i] = d->rv[PARAM_VR[i]];
     if (est_model_init(&law->est, p, 1e-3) != 0) {
-        snprintf(why, MSG, "the parameters give a division by zero or an overflow in the "
-                 "generated equations of the inertia-estimating law");
+        snprintf(why, MSG, MSG_ESTIMATOR_DIVISION);
         return 1;
     }
     double gain = d->rv[ESTIMATOR_VR[1]], init[3], lo[3], hi[3];
@@ -152,14 +152,14 @@ static int build_law(Instance *c, Model *model, Data *law, char *why)
     if (N_MEASURED) {
         double coords = d->rv[VR_INPUT_COORDINATES];
         if (coords != 0.0 && coords != 1.0) {
-            snprintf(why, MSG, "input_coordinates = %d must be 0 (", (int)coords);
-            for (int i = 0; i < N_X; i++) { if (i) append(why, ", "); append(why, INPUT_NAMES[i]); }
-            append(why, ") or 1 (");
-            for (int i = N_X; i < 2 * N_X; i++) {
-                if (i > N_X) append(why, ", ");
-                append(why, INPUT_NAMES[i]);
+            char states[MSG] = "", measured[MSG] = "";
+            for (int i = 0; i < N_X; i++) {
+                if (i) { append(states, ", "); append(measured, ", "); }
+                append(states, INPUT_NAMES[i]);
+                append(measured, INPUT_NAMES[N_X + i]);
             }
-            append(why, ")");
+            snprintf(t, sizeof t, "%d", (int)coords);
+            snprintf(why, MSG, MSG_INPUT_COORDINATES, t, states, measured);
             return 1;
         }
         law->measured = coords == 1.0;
@@ -297,9 +297,9 @@ static int logic_outputs(Instance *c, double *out)
     double sum = 0.0;
     for (int i = 0; i < N_OUTPUTS; i++) sum += out[i];
     if (!isfinite(sum)) {
-        char m[MSG] = "outputs not finite for inputs ";
-        used_inputs(c, law->measured, m);
-        append(m, "; u = 0 until the inputs are finite again");
+        char m[MSG], inputs[MSG] = "";
+        used_inputs(c, law->measured, inputs);
+        snprintf(m, MSG, MSG_OUTPUTS_NOT_FINITE, inputs);
         log_error(c, m);
         for (int i = 0; i < N_OUTPUTS; i++) out[i] = 0.0;
     }
@@ -321,11 +321,10 @@ static int logic_exit_initialization(Instance *c)
 /* The step at ``t`` refused: ``what`` would overflow for the inputs used. */
 static int refuse_overflow(Instance *c, const char *what, double t)
 {
-    char m[MSG], tt[64];
+    char m[MSG], inputs[MSG] = "", tt[64];
     py_g(t, 6, tt, sizeof tt);
-    snprintf(m, MSG, "%s would overflow at t = %s s for inputs ", what, tt);
-    used_inputs(c, c->d.measured, m);
-    append(m, "; step refused");
+    used_inputs(c, c->d.measured, inputs);
+    snprintf(m, MSG, MSG_OVERFLOW, what, tt, inputs);
     log_error(c, m);
     return ST_ERROR;
 }

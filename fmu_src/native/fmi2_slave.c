@@ -13,6 +13,7 @@
 #include "fmi2Functions.h"
 #include "model.c"
 #include "variables.c"
+#include "contract.h"
 
 typedef fmi2CallbackFunctions Host;
 typedef struct Instance Instance;

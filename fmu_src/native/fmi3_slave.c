@@ -13,6 +13,7 @@
 #include "fmi3Functions.h"
 #include "model.c"
 #include "variables.c"
+#include "contract.h"
 
 typedef struct {
     fmi3InstanceEnvironment env;

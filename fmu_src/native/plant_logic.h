@@ -1,10 +1,20 @@
 /* The plant of a generated system as a native slave: the behaviour of
- * fmu_src/generated_slave.py's GeneratedPlantLogic (same checks, same messages), over the
- * generated model_step (RK4, input held) and model_outputs. Hand-written, no equations. */
+ * fmu_src/generated_slave.py's GeneratedPlantLogic (same checks, same messages: the state's
+ * from contract.h), over the generated model_step (RK4, input held) and model_outputs.
+ * Hand-written, no equations. */
 
 static void initial_state(Instance *c, double *x)
 {
     for (int i = 0; i < N_X; i++) x[i] = c->d.rv[X0_VR[i]];
+}
+
+/* The state as Python writes a tuple of floats: "(1.0, 2.0)", "(1.0,)". */
+static void state_tuple(const double *x, char *buf)
+{
+    buf[0] = '\0';
+    append(buf, "(");
+    for (int i = 0; i < N_X; i++) { if (i) append(buf, ", "); append_repr(buf, x[i]); }
+    append(buf, N_X == 1 ? ",)" : ")");
 }
 
 /* Outputs (x..., model_outputs(x)...) into out; 0, or 1 when no model can be built yet. */
@@ -49,18 +59,18 @@ static int logic_exit_initialization(Instance *c)
     initial_state(c, x0);
     for (int i = 0; i < N_X; i++) {
         if (!isfinite(x0[i])) {
-            char t[64];
+            char n[64], t[64];
+            snprintf(n, sizeof n, "%s_0", STATE_NAMES[i]);
             py_repr(x0[i], t, sizeof t);
-            snprintf(why, MSG, "initial value %s_0 = %s must be finite", STATE_NAMES[i], t);
+            snprintf(why, MSG, MSG_INITIAL_NOT_FINITE, n, t);
             return refuse(c, why);
         }
         sum += fabs(x0[i]);
     }
     if (!(sum < MAX_STATE)) {
-        snprintf(why, MSG, "initial state (");
-        for (int i = 0; i < N_X; i++) { if (i) append(why, ", "); append_repr(why, x0[i]); }
-        append(why, N_X == 1 ? ",) is outside the sane range sum |x_i| < 1e+08"
-                             : ") is outside the sane range sum |x_i| < 1e+08");
+        char x[MSG];
+        state_tuple(x0, x);
+        snprintf(why, MSG, MSG_INITIAL_OUT_OF_RANGE, x);
         return refuse(c, why);
     }
     memcpy(d->x, x0, sizeof x0);
@@ -95,12 +105,10 @@ static int logic_do_step(Instance *c, double t, double h)
     double total = 0.0;
     for (int i = 0; i < N_X; i++) total += fabs(x[i]);
     if (!(total < MAX_STATE)) {
-        m[0] = '\0';
-        append(m, "state (");
-        for (int i = 0; i < N_X; i++) { if (i) append(m, ", "); append_repr(m, x[i]); }
+        char xs[MSG];
+        state_tuple(x, xs);
         py_g(t + h, 6, tt, sizeof tt);
-        append(m, ") at t = "); append(m, tt);
-        append(m, " s left the sane range sum |x_i| < 1e+08; step refused");
+        snprintf(m, MSG, MSG_STATE_OUT_OF_RANGE, xs, tt);
         log_error(c, m);
         return ST_ERROR;
     }

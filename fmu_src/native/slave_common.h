@@ -10,8 +10,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* MAX_STATE, the largest sum |x_i| a plant accepts, is fmu_common.MAX_STATE, written into
-   variables.c by cosim.fmus.native */
+/* MAX_STATE, the largest sum |x_i| a plant accepts, and the refusal messages MSG_* are
+   fmu_common.MAX_STATE and fmu_common.MESSAGES, written into contract.h by cosim.fmus.native */
 #define MSG 1024
 
 enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED };
@@ -124,7 +124,7 @@ static int refuse(Instance *c, const char *why)
 static int step_refused(Instance *c)
 {
     char m[MSG + 32];
-    snprintf(m, sizeof m, "step refused: %s", c->d.error);
+    snprintf(m, sizeof m, MSG_STEP_REFUSED, c->d.error);
     log_error(c, m);
     return ST_ERROR;
 }
@@ -139,7 +139,7 @@ static int build_model(Instance *c, Model *model, char *why)
         p[i] = c->d.rv[PARAM_VR[i]];
         if (!isfinite(p[i])) {
             py_repr(p[i], t, sizeof t);
-            snprintf(why, MSG, "parameter %s = %s must be finite", PARAM_NAMES[i], t);
+            snprintf(why, MSG, MSG_PARAMETER_NOT_FINITE, PARAM_NAMES[i], t);
             return 1;
         }
     }
@@ -147,22 +147,22 @@ static int build_model(Instance *c, Model *model, char *why)
         int rule = PARAM_RULES[i];
         if ((rule == 1 && !(p[i] > 0.0)) || (rule == 2 && !(p[i] >= 0.0))) {
             py_repr(p[i], t, sizeof t);
-            snprintf(why, MSG, "parameter %s = %s must be %s", PARAM_NAMES[i], t,
+            snprintf(why, MSG, MSG_PARAMETER_RULE, PARAM_NAMES[i], t,
                      rule == 1 ? "> 0" : ">= 0");
             return 1;
         }
     }
     if (model_init(model, p, 1e-3) != 0) {
-        snprintf(why, MSG, "the parameters give a division by zero or an overflow in the "
-                 "generated equations");
+        char names[MSG] = "", at_zero[MSG] = "";
         int zeros = 0;
         for (int i = 0; i < MODEL_N_PARAMS; i++) {
             if (p[i] == 0.0) {
-                append(why, zeros++ ? ", " : " (parameters at 0: ");
-                append(why, PARAM_NAMES[i]);
+                if (zeros++) append(names, ", ");
+                append(names, PARAM_NAMES[i]);
             }
         }
-        if (zeros) append(why, ")");
+        if (zeros) snprintf(at_zero, MSG, MSG_PARAMETERS_AT_ZERO, names);
+        snprintf(why, MSG, MSG_DIVISION, at_zero);
         return 1;
     }
     double cond[N_COND > 0 ? N_COND : 1];
@@ -185,18 +185,19 @@ static int build_model(Instance *c, Model *model, char *why)
  * (their sum overflowing when each is finite), in the pythonfmu slaves' words. */
 static int refuse_inputs(Instance *c, double t, int first, int n)
 {
-    char m[MSG] = "input ", tt[64];
+    char m[MSG], bad_inputs[MSG] = "", tt[64];
     int bad = 0;
     for (int i = first; i < first + n; i++) {
         double v = c->d.rv[INPUT_VR[i]];
         if (!isfinite(v)) {
-            if (bad++) append(m, ", ");
-            append(m, INPUT_NAMES[i]); append(m, " = "); append_repr(m, v);
+            if (bad++) append(bad_inputs, ", ");
+            append(bad_inputs, INPUT_NAMES[i]); append(bad_inputs, " = ");
+            append_repr(bad_inputs, v);
         }
     }
-    if (!bad) append(m, "sum");
+    if (!bad) append(bad_inputs, "sum");
     py_g(t, 6, tt, sizeof tt);
-    append(m, " at t = "); append(m, tt); append(m, " s is not finite; step refused");
+    snprintf(m, MSG, MSG_INPUT_NOT_FINITE, bad_inputs, tt);
     log_error(c, m);
     return ST_ERROR;
 }
