@@ -10,6 +10,11 @@ Standard library only.
 """
 import math
 
+try:                                # inside an FMU, beside fmu_common
+    from fmu_common import message
+except ImportError:                 # the package, imported by the tools
+    from fmu_src.fmu_common import message
+
 #: The default bounds of the estimate, +-1e300: no projection (a value every tool writes and
 #: reads back exactly, unlike the largest double).
 UNBOUNDED = 1e300
@@ -81,17 +86,19 @@ class GeneratedAdaptive:
     def __init__(self, model, phi=0, K=1.0, theta_hat_0=0.0, adaptive=True, codes=(),
                  theta_min=-UNBOUNDED, theta_max=UNBOUNDED):
         if phi != 0 and phi not in codes:
-            raise ValueError(f"phi = {phi!r} is not a regressor code (0 none"
-                             + "".join(f", {c}" for c in codes) + ")")
+            raise ValueError(message("phi_not_code", phi=repr(phi),
+                                     codes="".join(f", {c}" for c in codes)))
         if adaptive and phi != 0 and not K > 0.0:
-            raise ValueError(f"K = {K!r} must be > 0 when adaptation is on")
+            raise ValueError(message("gain_not_positive", value=repr(K)))
         for name, value in (("K", K), ("theta_hat_0", theta_hat_0), ("theta_min", theta_min),
                             ("theta_max", theta_max)):
             if not math.isfinite(value):
-                raise ValueError(f"{name} = {value!r} must be finite")
+                raise ValueError(message("not_finite", name=name, value=repr(value)))
         if not theta_min <= theta_hat_0 <= theta_max:
-            raise ValueError(f"theta_hat_0 = {theta_hat_0!r} must lie in [theta_min, "
-                             f"theta_max] = [{theta_min!r}, {theta_max!r}]")
+            raise ValueError(message("outside_interval", name="theta_hat_0",
+                                     value=repr(theta_hat_0), low_name="theta_min",
+                                     high_name="theta_max", low=repr(theta_min),
+                                     high=repr(theta_max)))
         self.theta_min, self.theta_max = float(theta_min), float(theta_max)
         self.model, self.phi, self.K = model, phi, K
         self.adaptive = bool(adaptive) and phi != 0
@@ -168,22 +175,22 @@ class InertiaEstimatingLaw:
                                                    ("_max", high)) for n, v in zip(names, vs)]
         for name, value in values:
             if not math.isfinite(value):
-                raise ValueError(f"{name} = {value!r} must be finite")
+                raise ValueError(message("not_finite", name=name, value=repr(value)))
         if not gain > 0.0:
-            raise ValueError(f"estimator_gain = {gain!r} must be > 0 (law = 1)")
+            raise ValueError(message("estimator_gain_not_positive", value=repr(gain)))
         for n, a, x, b in zip(names, low, initial, high):
             if not a <= x <= b:
-                raise ValueError(f"{n}_hat_0 = {x!r} must lie in [{n}_min, {n}_max] = "
-                                 f"[{a!r}, {b!r}]")
+                raise ValueError(message("outside_interval", name=f"{n}_hat_0", value=repr(x),
+                                         low_name=f"{n}_min", high_name=f"{n}_max",
+                                         low=repr(a), high=repr(b)))
         for corner in [tuple(initial)] + _corners(low, high):
             for label, value in zip(labels, conditions(*corner)):
                 if not value > 0.0:
-                    raise ValueError(
-                        "the certainty-equivalence design fails at the estimate ("
-                        + ", ".join(f"{n} = {c!r}" for n, c in zip(names, corner))
-                        + f"): {label} = {value:.6g} must be > 0 (choose the box "
-                        + ", ".join(f"{n}_min, {n}_max" for n in names) + " inside the "
-                        "region where it holds)")
+                    raise ValueError(message(
+                        "estimate_design_fails",
+                        estimate=", ".join(f"{n} = {c!r}" for n, c in zip(names, corner)),
+                        label=label, value=f"{value:.6g}",
+                        box=", ".join(f"{n}_min, {n}_max" for n in names)))
         self.model, self.estimator, self.gain = model, estimator, float(gain)
         self._law = law
         self.low, self.high = tuple(map(float, low)), tuple(map(float, high))

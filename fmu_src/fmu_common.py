@@ -130,6 +130,18 @@ MESSAGES = {
     "outputs_not_finite": "outputs not finite for inputs {inputs}; u = 0 until the inputs are "
                           "finite again",
     "overflow": "{what} would overflow at t = {t} s for inputs {inputs}; step refused",
+    "not_finite": "{name} = {value} must be finite",
+    "condition": "{label} = {value} must be {relation} 0",
+    "plant_condition": "{condition} (check the parameters)",
+    "design_condition": "the design fails: {condition}",
+    "phi_not_code": "phi = {phi} is not a regressor code (0 none{codes})",
+    "gain_not_positive": "K = {value} must be > 0 when adaptation is on",
+    "outside_interval": "{name} = {value} must lie in [{low_name}, {high_name}] = [{low}, "
+                        "{high}]",
+    "estimator_gain_not_positive": "estimator_gain = {value} must be > 0 (law = 1)",
+    "estimate_design_fails": "the certainty-equivalence design fails at the estimate "
+                             "({estimate}): {label} = {value} must be > 0 (choose the box "
+                             "{box} inside the region where it holds)",
 }
 
 

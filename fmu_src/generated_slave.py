@@ -52,7 +52,8 @@ def _conditions(model, labels, strict):
     or None: the first ``strict`` must be > 0, the rest >= 0."""
     for i, (label, value) in enumerate(zip(labels, model.conditions())):
         if not (value > 0.0 if i < strict else value >= 0.0):
-            return f"{label} = {value:.6g} must be {'>' if i < strict else '>='} 0"
+            return message("condition", label=label, value=f"{value:.6g}",
+                           relation=">" if i < strict else ">=")
     return None
 
 
@@ -87,7 +88,7 @@ class GeneratedPlantLogic:
         model = _model(gen, self)
         failed = _conditions(model, gen.CONDITIONS + gen.DISSIPATION, len(gen.CONDITIONS))
         if failed:
-            raise ValueError(f"{failed} (check the parameters)")
+            raise ValueError(message("plant_condition", condition=failed))
         return model
 
     def _state(self):
@@ -210,7 +211,7 @@ class GeneratedControllerLogic(AdaptiveLawState):
         model = _model(gen, self)
         failed = _conditions(model, gen.CONDITIONS, len(gen.CONDITIONS))
         if failed:
-            raise ValueError(f"the design fails: {failed}")
+            raise ValueError(message("design_condition", condition=failed))
         if gen.MEASURED:
             if int(self.input_coordinates) not in (0, 1):
                 names = [name for name, *_ in gen.INPUTS]

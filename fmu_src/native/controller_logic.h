@@ -55,7 +55,7 @@ static int build_estimator(Instance *c, Data *law, char *why)
     }
     if (!isfinite(gain)) {
         py_repr(gain, t, sizeof t);
-        snprintf(why, MSG, "estimator_gain = %s must be finite", t);
+        snprintf(why, MSG, MSG_NOT_FINITE, "estimator_gain", t);
         return 1;
     }
     const char *suffix[3] = {"_hat_0", "_min", "_max"};
@@ -63,24 +63,29 @@ static int build_estimator(Instance *c, Data *law, char *why)
     for (int s = 0; s < 3; s++) {
         for (int k = 0; k < 3; k++) {
             if (!isfinite(vals[s][k])) {
+                char n[64];
+                snprintf(n, sizeof n, "%s%s", EST_ENTRIES[k], suffix[s]);
                 py_repr(vals[s][k], t, sizeof t);
-                snprintf(why, MSG, "%s%s = %s must be finite", EST_ENTRIES[k], suffix[s], t);
+                snprintf(why, MSG, MSG_NOT_FINITE, n, t);
                 return 1;
             }
         }
     }
     if (!(gain > 0.0)) {
         py_repr(gain, t, sizeof t);
-        snprintf(why, MSG, "estimator_gain = %s must be > 0 (law = 1)", t);
+        snprintf(why, MSG, MSG_ESTIMATOR_GAIN_NOT_POSITIVE, t);
         return 1;
     }
     for (int k = 0; k < 3; k++) {
         if (!(lo[k] <= init[k] && init[k] <= hi[k])) {
+            char n[64], low[64], high[64];
+            snprintf(n, sizeof n, "%s_hat_0", EST_ENTRIES[k]);
+            snprintf(low, sizeof low, "%s_min", EST_ENTRIES[k]);
+            snprintf(high, sizeof high, "%s_max", EST_ENTRIES[k]);
             py_repr(init[k], t, sizeof t);
             py_repr(lo[k], a, sizeof a);
             py_repr(hi[k], b, sizeof b);
-            snprintf(why, MSG, "%s_hat_0 = %s must lie in [%s_min, %s_max] = [%s, %s]",
-                     EST_ENTRIES[k], t, EST_ENTRIES[k], EST_ENTRIES[k], a, b);
+            snprintf(why, MSG, MSG_OUTSIDE_INTERVAL, n, t, low, high, a, b);
             return 1;
         }
     }
@@ -101,17 +106,16 @@ static int build_estimator(Instance *c, Data *law, char *why)
         else est_model_ce_conditions(&law->est, corner, cond);
         for (unsigned j = 0; j < n_cond; j++) {
             if (!(cond[j] > 0.0)) {
-                snprintf(why, MSG, "the certainty-equivalence design fails at the estimate (");
+                char estimate[MSG] = "", box[MSG] = "";
                 for (int k = 0; k < 3; k++) {
-                    if (k) append(why, ", ");
-                    append(why, EST_ENTRIES[k]); append(why, " = ");
-                    append_repr(why, corner[k]);
+                    if (k) { append(estimate, ", "); append(box, ", "); }
+                    append(estimate, EST_ENTRIES[k]); append(estimate, " = ");
+                    append_repr(estimate, corner[k]);
+                    append(box, EST_ENTRIES[k]); append(box, "_min, ");
+                    append(box, EST_ENTRIES[k]); append(box, "_max");
                 }
                 py_g(cond[j], 6, t, sizeof t);
-                append(why, "): "); append(why, labels[j]);
-                append(why, " = "); append(why, t);
-                append(why, " must be > 0 (choose the box M11_min, M11_max, M12_min, M12_max, "
-                       "M22_min, M22_max inside the region where it holds)");
+                snprintf(why, MSG, MSG_ESTIMATE_DESIGN_FAILS, estimate, labels[j], t, box);
                 return 1;
             }
         }
@@ -174,16 +178,17 @@ static int build_law(Instance *c, Model *model, Data *law, char *why)
     int phi = (int)d->rv[VR_PHI], known = phi == 0;
     for (int i = 0; i < N_CODES; i++) known |= CODES[i] == phi;
     if (!known) {
-        snprintf(why, MSG, "phi = %d is not a regressor code (0 none", phi);
-        for (int i = 0; i < N_CODES; i++) { snprintf(t, sizeof t, ", %d", CODES[i]); append(why, t); }
-        append(why, ")");
+        char p[64], codes[MSG] = "";
+        for (int i = 0; i < N_CODES; i++) { snprintf(t, sizeof t, ", %d", CODES[i]); append(codes, t); }
+        snprintf(p, sizeof p, "%d", phi);
+        snprintf(why, MSG, MSG_PHI_NOT_CODE, p, codes);
         return 1;
     }
     int adaptive = d->rv[VR_ADAPTIVE] != 0.0;
     double K = d->rv[VR_K], theta0 = d->rv[VR_THETA_HAT_0];
     if (adaptive && phi != 0 && !(K > 0.0)) {
         py_repr(K, t, sizeof t);
-        snprintf(why, MSG, "K = %s must be > 0 when adaptation is on", t);
+        snprintf(why, MSG, MSG_GAIN_NOT_POSITIVE, t);
         return 1;
     }
     double lo = d->rv[VR_THETA_MIN], hi = d->rv[VR_THETA_MAX];
@@ -192,7 +197,7 @@ static int build_law(Instance *c, Model *model, Data *law, char *why)
     for (int i = 0; i < 4; i++) {
         if (!isfinite(values[i])) {
             py_repr(values[i], t, sizeof t);
-            snprintf(why, MSG, "%s = %s must be finite", names[i], t);
+            snprintf(why, MSG, MSG_NOT_FINITE, names[i], t);
             return 1;
         }
     }
@@ -201,8 +206,8 @@ static int build_law(Instance *c, Model *model, Data *law, char *why)
         py_repr(theta0, t, sizeof t);
         py_repr(lo, a, sizeof a);
         py_repr(hi, b, sizeof b);
-        snprintf(why, MSG, "theta_hat_0 = %s must lie in [theta_min, theta_max] = [%s, %s]",
-                 t, a, b);
+        snprintf(why, MSG, MSG_OUTSIDE_INTERVAL, "theta_hat_0", t, "theta_min", "theta_max",
+                 a, b);
         return 1;
     }
     law->theta_min = lo;

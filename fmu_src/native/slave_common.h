@@ -170,10 +170,11 @@ static int build_model(Instance *c, Model *model, char *why)
     for (int i = 0; i < N_COND; i++) {
         int ok = i < N_STRICT ? cond[i] > 0.0 : cond[i] >= 0.0;
         if (!ok) {
+            char condition[MSG];
             py_g(cond[i], 6, t, sizeof t);
-            snprintf(why, MSG, "%s%s = %s must be %s%s", MODEL_KIND_PLANT ? "" : "the design fails: ",
-                     COND_LABELS[i], t, i < N_STRICT ? ">" : ">=", " 0");
-            if (MODEL_KIND_PLANT) append(why, " (check the parameters)");
+            snprintf(condition, MSG, MSG_CONDITION, COND_LABELS[i], t, i < N_STRICT ? ">" : ">=");
+            snprintf(why, MSG, MODEL_KIND_PLANT ? MSG_PLANT_CONDITION : MSG_DESIGN_CONDITION,
+                     condition);
             return 1;
         }
     }
