@@ -23,6 +23,7 @@ import sympy as sp
 
 from . import codegen
 from .codegen.c import _c_str, c_model
+from .symbolic import estimation_design, parameter_values, with_definitions
 
 #: Units an FMU variable may carry: those composed of fmu_src.fmu_common.UNITS.
 from fmu_src.fmu_common import base_units  # noqa: E402
@@ -86,14 +87,6 @@ def _measured(s):
         return None, None
     T = sp.Matrix([[sp.diff(m.q, x) for x in s.q] for m in s.measured])
     return T, T.inv()
-
-
-def expand(expr, system):
-    """``expr`` with every derived quantity replaced by its definition (parameters only)."""
-    chain = list(system.derived.items()) + list(system.design_derived.items())
-    for sym, definition in reversed(chain):
-        expr = expr.xreplace({sym: definition})
-    return expr
 
 
 def _minors(matrix):
@@ -182,21 +175,21 @@ def plant_parts(d):
     params = [q.symbol for q in s.parameters.values()] + dM
     x = list(s.q) + list(s.p)
     u = list(d.inputs)
-    rhs = [expand(e, s) for e in list(d.qdot) + list(d.pdot)]
+    rhs = [with_definitions(e, s) for e in list(d.qdot) + list(d.pdot)]
     Minv = d.Minv + d.dM
     p_vec = sp.Matrix(s.p)
-    H = expand((p_vec.T * Minv * p_vec)[0] / 2 + s.V + s.dV, s)
-    qdot = [expand(e, s) for e in d.qdot]
+    H = with_definitions((p_vec.T * Minv * p_vec)[0] / 2 + s.V + s.dV, s)
+    qdot = [with_definitions(e, s) for e in d.qdot]
     T, _ = _measured(s)
     angles = list(T * sp.Matrix(s.q)) if T is not None else []
-    rates = [expand(e, s) for e in T * sp.Matrix(qdot)] if T is not None else []
-    conditions = ([expand(c, s) for c in _minors(s.M)] + [expand(c, s) for c in _minors(Minv)])
+    rates = [with_definitions(e, s) for e in T * sp.Matrix(qdot)] if T is not None else []
+    conditions = [with_definitions(c, s) for c in _minors(s.M) + _minors(Minv)]
     if d.varying:                 # M(q): the minors at q* (the designer checks the region)
         at = dict(zip(s.q, s.equilibrium))
         conditions = [c.subs(at) for c in conditions]
     R_minors = _principal_minors(s.R)
-    R = [expand(c, s) for c, _ in R_minors]
-    rate = expand(s.rate, s) if s.rate is not None else None
+    R = [with_definitions(c, s) for c, _ in R_minors]
+    rate = with_definitions(s.rate, s) if s.rate is not None else None
     methods = [codegen.rk4_step_method(s.t, x, u, rhs, rate=rate, state_arg="x",
                                        step_size=STEP),
                codegen.method("rhs", [s.t] + x + u, rhs, doc="(qdot..., pdot...)"),
@@ -293,10 +286,10 @@ def controller_parts(d):
     s = d.system
     name = model_names(s)[1]
     x = list(s.q) + list(s.p)
-    law = [expand(e, s) for e in list(d.u_ida) + [d.Hd] + list(d.yd)]
+    law = [with_definitions(e, s) for e in list(d.u_ida) + [d.Hd] + list(d.yd)]
     hess = sp.hessian(d.Vd, s.q).subs(dict(zip(s.q, s.equilibrium)))
     Md = s.Md.subs(dict(zip(s.q, s.equilibrium))) if d.varying else s.Md    # M(q): at q*
-    conditions = [expand(c, s) for c in _minors(Md) + _minors(s.Kv) + _minors(hess)]
+    conditions = [with_definitions(c, s) for c in _minors(Md) + _minors(s.Kv) + _minors(hess)]
     labels = ([f"Md > 0 (leading minor {k}{' at q*' if d.varying else ''})"
                for k in range(1, s.n + 1)]
               + [f"Kv > 0 (leading minor {k})" for k in range(1, s.Kv.shape[0] + 1)]
@@ -311,13 +304,13 @@ def controller_parts(d):
         rates = [sp.Symbol(f"d{m.name}", real=True) for m in s.measured]
         q_of = Tinv * sp.Matrix(angles)
         M = s.M.subs(dict(zip(s.q, q_of)), simultaneous=True) if d.varying else s.M
-        p_of = [expand(e, s) for e in M * Tinv * sp.Matrix(rates)]
+        p_of = [with_definitions(e, s) for e in M * Tinv * sp.Matrix(rates)]
         methods.append(codegen.method("from_measured", angles + rates, list(q_of) + p_of,
                                       doc="(q..., p...) from the measured angles and rates, "
                                       "p = M qdot with the nominal M"))
         exprs += p_of
     for code, r in sorted(d.regressors.items()):
-        phi = expand(r.Phi[0], s)
+        phi = with_definitions(r.Phi[0], s)
         integral = _step_integral(phi, s.t, h) if r.time_only else h * phi
         methods += [codegen.method(f"phi_{code}", [s.t] + x, phi, doc=f"Phi of case {code}"),
                     codegen.method(f"phi_int_{code}", [s.t, h] + x, integral,
@@ -334,7 +327,7 @@ def controller_parts(d):
                                gain * law[2] * integral,
                                doc=f"increment of theta_hat over [t, t + h], case {code}")]
         if r.direction is not None:
-            v = [expand(e, s) for e in r.direction]
+            v = [with_definitions(e, s) for e in r.direction]
             methods.append(codegen.method(f"direction_{code}", (), v,
                                           doc=f"v of case {code}: dM = theta v v^T"))
             exprs += v
@@ -394,8 +387,6 @@ _ESTIMATIONS = {}
 
 def _estimation(d):
     """:func:`controller.symbolic.estimation_design` of ``d``, derived once per design."""
-    from .symbolic import estimation_design
-
     if id(d) not in _ESTIMATIONS:
         _ESTIMATIONS.clear()
         _ESTIMATIONS[id(d)] = (d, estimation_design(d))
@@ -410,17 +401,17 @@ def _estimator_parts(d, Tinv, angles, rates):
     s = d.system
     e = _estimation(d)
     q, v, ent = list(s.q), list(e.v), list(e.entries)
-    law = [expand(x, s) for x in (e.u, e.Hd, e.yd)]
-    placed = [expand(e.placed_u, s)] + law[1:]
-    conds = [expand(x, s) for x in e.conditions]
-    placed_conds = [expand(x, s) for x in e.placed_conditions]
+    law = [with_definitions(x, s) for x in (e.u, e.Hd, e.yd)]
+    placed = [with_definitions(e.placed_u, s)] + law[1:]
+    conds = [with_definitions(x, s) for x in e.conditions]
+    placed_conds = [with_definitions(x, s) for x in e.placed_conditions]
     data = [sp.Symbol(name, real=True) for name in ESTIMATOR_DATA]
     Q = sp.Matrix([[data[0], data[1], data[2]], [data[1], data[3], data[4]],
                    [data[2], data[4], data[5]]])
     Y = sp.Matrix(data[6:9])
     f1, f2 = e.phi
     Phi = sp.Matrix([[f1, 0], [f2, f1], [0, f2]])            # Phi^T theta = Mhat phi
-    y = sp.Matrix([expand(x, s) for x in e.y])
+    y = sp.Matrix([with_definitions(x, s) for x in e.y])
     Qn, Yn = Q + Phi * Phi.T, Y + Phi * y
     accumulate = [Qn[0, 0], Qn[0, 1], Qn[0, 2], Qn[1, 1], Qn[1, 2], Qn[2, 2]] + list(Yn)
     h = sp.Symbol(STEP, positive=True)
@@ -479,8 +470,6 @@ def _inertia_unit(s):
 
 def parameter_values_of(d):
     """``{symbol: float}`` of the description's defaults, derived quantities included."""
-    from .symbolic import parameter_values
-
     return parameter_values(d.system)
 
 

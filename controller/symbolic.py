@@ -53,7 +53,9 @@ def _trig_polynomial_zero(expr):
     symbol ``S``, ``C``, the expression one fraction, and its numerator, expanded, is reduced
     modulo ``S^2 + C^2 - 1``: an exact test that needs no gcd (``simplify`` of a law in
     physical parameters runs for minutes in sympy's multivariate gcds)."""
-    expr = sp.sympify(expr).rewrite(sp.sin, sp.cos) if expr.has(sp.tan) else sp.sympify(expr)
+    expr = sp.sympify(expr)
+    if expr.has(sp.tan):
+        expr = expr.rewrite(sp.sin, sp.cos)
     trig = expr.atoms(sp.sin, sp.cos)
     if any(not a.args[0].is_Symbol for a in trig):
         return None
@@ -73,9 +75,9 @@ def _trig_polynomial_zero(expr):
     return num == 0
 
 
-def _with_definitions(expr, s):
-    """``expr`` with every derived quantity of ``s`` replaced by its definition (in the
-    parameters alone)."""
+def with_definitions(expr, s):
+    """``expr`` (scalar or matrix) with every derived quantity of ``s`` replaced by its
+    definition (in the parameters and gains alone)."""
     for sym, definition in reversed(list(s.derived.items()) + list(s.design_derived.items())):
         expr = expr.xreplace({sym: definition})
     return expr
@@ -84,12 +86,10 @@ def _with_definitions(expr, s):
 def _defined(s):
     """The description ``s`` with the derived quantities in its model and design replaced
     by their definitions."""
-    def of(x):
-        return x.applyfunc(lambda e: _with_definitions(e, s)) if isinstance(
-            x, sp.MatrixBase) else _with_definitions(sp.sympify(x), s)
-    return dataclasses.replace(s, M=of(s.M), V=of(s.V), G=of(s.G), R=of(s.R),
-                               disturbance=of(s.disturbance), dV=of(s.dV), Md=of(s.Md),
-                               Phi=of(s.Phi), Kv=of(s.Kv))
+    names = ("M", "V", "G", "R", "disturbance", "dV", "Md", "Phi", "Kv")
+    values = {name: getattr(s, name) for name in names}
+    return dataclasses.replace(s, **{name: with_definitions(
+        x if isinstance(x, sp.MatrixBase) else sp.sympify(x), s) for name, x in values.items()})
 
 
 def _vanishes(expr, s):
@@ -98,8 +98,8 @@ def _vanishes(expr, s):
     holds only through a definition)."""
     if _is_zero(expr):
         return True
-    to, back = _positive(s)
-    expanded = _with_definitions(expr, s)
+    to, _ = _positive(s)
+    expanded = with_definitions(expr, s)
     return expanded != expr and _is_zero(expanded.xreplace(to))
 
 
@@ -264,14 +264,21 @@ class SymbolicDesign:
                  f"{self.r + 1} = {lr[i]:.6g} at {where(i)}, so z is undefined there",
                  self.lam)
 
-    def eigenvalues(self, overrides=None):
-        """Eigenvalues of the nominal closed loop ``u = u_ida`` linearised at ``(q*, 0)``."""
-        s, v = self.system, self.values(overrides)
+    def closed_loop(self):
+        """``(x, f)``: the state ``(q, p)`` and the nominal closed loop's vector field
+        ``f(x) = (qdot, pdot)`` with ``u = u_ida``, ``dM = 0`` and no disturbance."""
+        s = self.system
         x = list(s.q) + list(s.p)
         u = dict(zip(self.inputs, self.u_ida))
         nominal = {**{d: 0 for d in self.dM}, s.t: 0}
         f = sp.Matrix(list(self.qdot) + list(self.pdot)).subs(u).subs(nominal)
         f = f.subs({sym: 0 for sym in s.disturbance.free_symbols - set(x) - {s.t}} or {})
+        return x, f
+
+    def eigenvalues(self, overrides=None):
+        """Eigenvalues of the nominal closed loop ``u = u_ida`` linearised at ``(q*, 0)``."""
+        s, v = self.system, self.values(overrides)
+        x, f = self.closed_loop()
         at = {**v, **dict(zip(s.q, s.equilibrium)), **{p: 0.0 for p in s.p}}
         J = self.numeric(f.jacobian(x), at)
         return np.linalg.eigvals(J)
@@ -293,7 +300,7 @@ class SymbolicDesign:
         residual = (self.G_perp * (_grad(s.V, s.q) - s.Md * self.Minv
                                    * _grad(self.Vd, s.q)))[0]
         to, back = _positive(s)
-        if _trig_polynomial_zero(_with_definitions(residual, s).xreplace(to)):
+        if _trig_polynomial_zero(with_definitions(residual, s).xreplace(to)):
             return sp.Integer(0)
         if self.varying:                  # sqrt(L^2) = L for the parameters with rule "> 0"
             return sp.simplify(residual.xreplace(to)).xreplace(back)
@@ -425,7 +432,7 @@ def _kinetic(s, Minv, Mdinv, G_perp, J2):
                     - s.Md * Minv * _grad((p_vec.T * Mdinv * p_vec)[0], s.q)
                     + 2 * J2 * Mdinv * p_vec)
     to, back = _positive(s)
-    if _trig_polynomial_zero(_with_definitions(res[0], s).xreplace(to)):
+    if _trig_polynomial_zero(with_definitions(res[0], s).xreplace(to)):
         return sp.Integer(0)
     return sp.simplify(res[0].xreplace(to)).xreplace(back)
 
@@ -729,7 +736,8 @@ def _derive_estimation(d):
     nominal = d.numeric(s.M, values)
     extra = {e.name: Quantity(e.name, e, float(nominal[i, j]), "kg.m2")
              for e, (i, j) in zip(entries, ((0, 0), (0, 1), (1, 1)))}
-    ce = design(dataclasses.replace(s, M=Mhat, parameters={**s.parameters, **extra}, uncertainty=()))
+    ce = design(dataclasses.replace(s, M=Mhat, parameters={**s.parameters, **extra},
+                                    uncertainty=()))
     u_ida, Hd_ce = _stationary_at_equilibrium(s, ce, Mhat)
     v = tuple(sp.Symbol(f"d{q.name}", real=True) for q in s.q)
     p_hat = Mhat * sp.Matrix(v)

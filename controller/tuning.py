@@ -93,15 +93,9 @@ def jacobian(d, free):
     numpy function of the free gains ``free`` (names), the other quantities at the
     description's values (derived quantities written out in the gains)."""
     s = d.system
-    x = list(s.q) + list(s.p)
-    u = dict(zip(d.inputs, d.u_ida))
-    nominal = {**{m: 0 for m in d.dM}, s.t: 0}
-    f = sp.Matrix(list(d.qdot) + list(d.pdot)).subs(u).subs(nominal)
-    f = f.subs({sym: 0 for sym in s.disturbance.free_symbols - set(x) - {s.t}} or {})
+    x, f = d.closed_loop()
     J = f.jacobian(x).subs({**dict(zip(s.q, s.equilibrium)), **{p: 0 for p in s.p}})
-    for table in (s.design_derived, s.derived):            # the last definition first
-        for sym, expr in reversed(list(table.items())):
-            J = J.subs(sym, expr)
+    J = symbolic.with_definitions(J, s)
     symbols = [s.gains[name].symbol for name in free]
     values = d.values()
     fixed = {sym: value for table in (s.parameters, s.gains) for sym, value in
@@ -197,29 +191,30 @@ def tuned(system):
     return dataclasses.replace(system, gains=gains)
 
 
-def _numbers(values):
+def numbers(values):
+    """``values`` (complex) as text, 6 significant digits: ``-2+2j, -3``."""
     return ", ".join(f"{complex(v).real:.6g}" + (f"{complex(v).imag:+.6g}j"
-                                                  if complex(v).imag else "")
+                                                  if abs(complex(v).imag) > 0 else "")
                      for v in values)
 
 
 def summary(t):
     """One paragraph of a :class:`Tuning`: achieved poles, smallest damping ratio, gains and
     the targets missed."""
-    text = (f"target poles {_numbers(t.target)}; "
-            f"{'reached' if t.reached else 'best reached'}: poles {_numbers(t.poles)} "
+    text = (f"target poles {numbers(t.target)}; "
+            f"{'reached' if t.reached else 'best reached'}: poles {numbers(t.poles)} "
             f"(smallest damping ratio {t.damping:.4g}, largest relative error "
             f"{max(t.errors):.3g}) at "
             + ", ".join(f"{k} = {v:.10g}" for k, v in t.gains.items()))
     missed = t.missed()
     if missed:
-        text += ("; missed: " + "; ".join(f"{_numbers([a])} (achieved {_numbers([b])}, "
+        text += ("; missed: " + "; ".join(f"{numbers([a])} (achieved {numbers([b])}, "
                                           f"relative error {e:.3g})" for a, b, e in missed)
                  + f" ({t.starts} solver starts)")
         repeated = sorted({(a, t.target.count(a)) for a, _, _ in missed
                            if t.target.count(a) > 2}, key=lambda x: (x[0].real, x[0].imag))
         if repeated:
-            text += ("; " + ", ".join(f"{_numbers([a])} is asked {k} times" for a, k in repeated)
+            text += ("; " + ", ".join(f"{numbers([a])} is asked {k} times" for a, k in repeated)
                      + ": a k-fold pole is computed in floating point to about 1e-16^(1/k) of "
                      "its magnitude, so more than two equal targets cannot be confirmed to "
                      f"{TOLERANCE:g}; ask for distinct poles")

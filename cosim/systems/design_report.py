@@ -49,12 +49,6 @@ def _numeric(expr, values):
     return sp.N(expr.subs(values), 6)
 
 
-def _numbers(values, width=6):
-    return ", ".join(f"{complex(v).real:.{width}g}" + (f"{complex(v).imag:+.{width}g}j"
-                                                        if abs(complex(v).imag) > 0 else "")
-                     for v in values)
-
-
 def inertia_stall(d, regressor, overrides=None):
     """``theta* = -1 / (v^T M v)`` of an inertia case: the theta at which the estimated
     inverse inertia ``M^-1 + theta v v^T`` is singular, and at which the adaptive law's
@@ -197,19 +191,20 @@ def report(d, latex=False, overrides=None):
     Md = d.numeric(s.Md.subs(at), v)
     star = " at q*" if d.varying else ""
     lines += [f"| Md{star} | {np.array2string(Md, precision=6)} |".replace("\n", " "),
-              f"| lambda{star} | {_numbers(d.numeric(d.lam.subs(at), v).ravel())} |", "",
+              f"| lambda{star} | {tuning.numbers(d.numeric(d.lam.subs(at), v).ravel())} |", "",
               "## Checks", "",
-              f"- Md > 0: eigenvalues {_numbers(checks['Md_eigenvalues'])}{star}: holds"
+              f"- Md > 0: eigenvalues {tuning.numbers(checks['Md_eigenvalues'])}{star}: holds"
               + (f"; over the region {checks['region']} (grid of 201 points per coordinate) "
                  f"its smallest eigenvalue is {checks['Md_region_min_eigenvalue']:.6g}; M(q) > 0 "
                  f"and lambda_{d.r + 1} keeps its sign there (z is defined)."
                  if d.varying else "."),
-              f"- argmin Vd = q*: grad Vd(q*) = {_numbers(checks['grad_Vd_at_equilibrium'])}, "
-              f"Hessian eigenvalues {_numbers(checks['Vd_hessian_eigenvalues'])}: a strict "
+              "- argmin Vd = q*: grad Vd(q*) = "
+              f"{tuning.numbers(checks['grad_Vd_at_equilibrium'])}, "
+              f"Hessian eigenvalues {tuning.numbers(checks['Vd_hessian_eigenvalues'])}: a strict "
               "minimum.",
-              f"- Kv > 0: eigenvalues {_numbers(checks['Kv_eigenvalues'])}: holds.",
+              f"- Kv > 0: eigenvalues {tuning.numbers(checks['Kv_eigenvalues'])}: holds.",
               f"- Closed loop u = u_ida linearised at (q*, 0): eigenvalues "
-              f"{_numbers(checks['closed_loop_eigenvalues'])}.", ""]
+              f"{tuning.numbers(checks['closed_loop_eigenvalues'])}.", ""]
     if s.target is not None:
         lines += _target_lines(d, checks["closed_loop_eigenvalues"], overrides)
     return "\n".join(lines)
@@ -223,15 +218,15 @@ def _target_lines(d, eigenvalues, overrides):
     reached = bool(np.max(errors) <= tuning.TOLERANCE)
     at = "at these values" if overrides else "at the solved gains"
     lines = ["## Target poles (local dynamics assignment)", "",
-             f"- Target poles of the loop linearised at (q*, 0): {_numbers(s.target.poles)}",
+             f"- Target poles of the loop linearised at (q*, 0): {tuning.numbers(s.target.poles)}",
              "- Free gains, solved for them (the description's values were the start): "
              + ", ".join(f"{name} = {s.gains[name].value:.10g}" for name in s.target.free),
-             f"- Achieved poles {at}: {_numbers(poles)} (smallest damping ratio "
+             f"- Achieved poles {at}: {tuning.numbers(poles)} (smallest damping ratio "
              f"{tuning.damping_ratio(poles):.4g}; largest error relative to the target's "
              f"magnitude {np.max(errors):.3g})",
              f"- Target {'reached' if reached else 'not reached'} (every pole within "
              f"{tuning.TOLERANCE:g} of its target, relative to its magnitude)"
-             + ("" if reached else ": missed " + _numbers(
+             + ("" if reached else ": missed " + tuning.numbers(
                  [x for x, e in zip(s.target.poles, errors) if not e <= tuning.TOLERANCE])),
              ""]
     return lines
