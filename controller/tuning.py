@@ -173,9 +173,9 @@ def result(system):
     """The :class:`Tuning` of a description with ``[design.target]`` (kept in the design
     cache, keyed on the description and this module's source). The symbolic design it
     linearises is the description's without its target (shared by targets)."""
-    d = symbolic.design(dataclasses.replace(system, target=None))
     return cache.memoized(f"target-{_SOURCE}", system, lambda: solve(
-        d, system.target.poles, system.target.free), lambda t: t)
+        symbolic.design(dataclasses.replace(system, target=None)), system.target.poles,
+        system.target.free), lambda t: t)
 
 
 def tuned(system):
