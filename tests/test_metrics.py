@@ -1,10 +1,11 @@
-"""cosim.core.metrics on signals with known answers."""
+"""cosim.core.metrics on signals with known answers, and the units of its report rows
+(cosim.core.units)."""
 import math
 
 import numpy as np
 import pytest
 
-from cosim.core import metrics
+from cosim.core import metrics, units
 
 T = np.linspace(0.0, 10.0, 10001)                       # 1 ms samples
 FALLEN = metrics.FALLEN_ANGLE
@@ -234,3 +235,50 @@ def test_per_coordinate_and_whole_state_settling():
     assert z["settling_time_q2"] == pytest.approx(T[last + 1])
     never = metrics.compute(_run(q1, q2=0.5 + 0 * T))
     assert never["state_settling_time"] is None and never["settling_time"] is not None
+
+
+@pytest.mark.parametrize("unit, powers", [
+    ("N.m", {"N": 1, "m": 1}), ("kg.m2/s", {"kg": 1, "m": 2, "s": -1}),
+    ("m/s2", {"m": 1, "s": -2}), ("1", {}), ("1/(kg.m2)", {"kg": -1, "m": -2}),
+    ("N.s/m", {"N": 1, "s": 1, "m": -1}), ("rad/s", {"rad": 1, "s": -1})])
+def test_units_are_read_into_exponents_and_written_back(unit, powers):
+    """The FMUs' unit texts (contract.UNIT_RULES' examples) read into the exponents written
+    by hand here, and written back as the same text."""
+    assert units.factors(unit) == powers
+    assert units.written(powers) == unit
+
+
+@pytest.mark.parametrize("expression, signals, want", [
+    ("[u]2.s", {"u": "N.m"}, "N2.m2.s"),        # the IWIP's torque
+    ("[u]2.s", {"u": "N"}, "N2.s"),             # a cart's force
+    ("[u]2.s", {"u": "m/s2"}, "m2/s3"),         # an acceleration: (m/s2)^2 s
+    ("[u]2.s", {"u": "1"}, "s"),
+    ("[q1].s", {"q1": "m"}, "m.s"), ("[q2]", {"q2": "rad"}, "rad"),
+    ("[p1]/s", {"p1": "kg.m/s"}, "kg.m/s2")])
+def test_a_unit_expression_takes_the_signals_units(expression, signals, want):
+    """Each product worked out by hand from the signals' units."""
+    assert units.resolve(expression, signals) == want
+
+
+def test_an_unknown_signal_or_an_unreadable_unit_is_named():
+    with pytest.raises(units.UnitError, match="signal 'q3'"):
+        units.resolve("[q3].s", {"q1": "rad"})
+    with pytest.raises(units.UnitError, match="more than one '/'"):
+        units.factors("m/s/s")
+
+
+def test_report_rows_carry_the_units_of_the_loops_signals():
+    """The rows of the metrics made of q1, q2 and u: in the IWIP's units (rad, rad, N.m)
+    as the report has always written them, and in a cart-pole's (q2 in m, u in N); a metric
+    whose signal declares no unit is written without one."""
+    rows = {m.name: m for m in metrics.METRICS}
+    iwip = {"q1": "rad", "q2": "rad", "u": "N.m"}
+    cart = {"q1": "rad", "q2": "m", "u": "N"}
+    assert [rows[n].row(iwip) for n in ("peak_u", "int_u2", "iae_q1", "final_q2")] == [
+        "peak abs(u) [N.m]", "integral u^2 [N2.m2.s]", "IAE q1 [rad.s]", "final q2 [rad]"]
+    assert [rows[n].row(cart) for n in ("peak_u", "int_u2", "final_q2",
+                                         "ultimate_bound_q1")] == [
+        "peak abs(u) [N]", "integral u^2 [N2.s]", "final q2 [m]",
+        "max abs(q1), last 10 % [rad]"]
+    assert rows["settling_time"].row({}) == "settling time [s]"
+    assert rows["final_q2"].row({"q1": "rad"}) == "final q2"

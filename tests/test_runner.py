@@ -23,12 +23,16 @@ def fmu_dir(fmus):
 def test_files_hold_every_output_interval_and_metrics_every_step(tmp_path, fmus, fmu_dir):
     """--output-interval 0.01 at h = 1 ms: 201 rows equal to the full-rate run's rows at
     t = 0, 0.01, ..., 2; metrics.json equals the metrics of the full-rate run, which differ
-    from those of the sampled rows (measured IAE of q1: 0.133989 against 0.133992 rad.s)."""
+    from those of the sampled rows (measured IAE of q1: 0.133989 against 0.133992 rad.s), and
+    names the signals' units."""
     assert cli.main(["run", "sim2", "--stop", "2", "--output-interval", "0.01", "--out",
                      str(tmp_path), "--fmu-dir", fmu_dir]) == 0
     s = scenarios.load("sim2")
     summary = json.loads((tmp_path / "sim2" / "metrics.json").read_text())
     assert summary["output_interval"] == pytest.approx(0.01)
+    # the units of the recorded signals, as the IWIP's FMUs declare them (design.md section 6)
+    assert {k: summary["units"][k] for k in ("q1", "q2", "p1", "u", "Hd")} == {
+        "q1": "rad", "q2": "rad", "p1": "kg.m2/s", "u": "N.m", "Hd": "J"}
     for run in ("standard", "adaptive"):
         rows = read_csv(str(tmp_path / "sim2" / f"{run}.csv"))
         full, _ = simulate(s, run, fmus, stop=2.0)

@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 
+from cosim.core import units as units_mod
 from fmu_src.contract import NAME_THETA_HAT, NAME_U
 
 FALLEN_ANGLE = math.pi / 2
@@ -20,6 +21,9 @@ ZERO_START = 0.05
 class Metric:
     """A metric of a run: its key, unit and meaning, and how the two tables show it.
 
+    ``unit`` is a unit expression (:mod:`cosim.core.units`): a unit, or one made of the
+    recorded signals' units, ``[u]2.s`` for the integral of ``u^2``, so that a metric of a
+    cart's position is in m and of a force in N, as the FMUs declare them.
     ``label``/``fmt``: its row in the reproduction report (none if ``label`` is empty);
     ``heading``/``width``: its column in :func:`table` (none if ``heading`` is empty).
     """
@@ -33,10 +37,19 @@ class Metric:
     heading: str = ""
     width: int = 9
 
-    @property
-    def row(self):
-        """The report's row label, with the unit: ``settling time [s]``."""
-        return f"{self.label} [{self.unit}]" if self.unit else self.label
+    def unit_in(self, signals):
+        """The metric's unit with the signals' units ``{signal: unit}`` (as the FMUs declare
+        them); "" if it has none or a signal it is made of has none."""
+        try:
+            return units_mod.resolve(self.unit, signals) if self.unit else ""
+        except units_mod.UnitError:
+            return ""
+
+    def row(self, signals):
+        """The report's row label, with the unit in ``signals``: ``settling time [s]``,
+        ``peak abs(u) [N.m]``."""
+        unit = self.unit_in(signals)
+        return f"{self.label} [{unit}]" if unit else self.label
 
 
 #: Every metric of a run, in the order of the report's rows and of the terminal's columns.
@@ -55,16 +68,16 @@ METRICS = (
            label="q2 settling time"),
     Metric("overshoot_q2", "largest excursion of q2 past its target, of |q2(0) - q2*|; None if "
            "q2 starts there", "%"),
-    Metric("peak_u", "max |u|", "N.m", label="peak abs(u)", heading="peak|u|", width=8),
-    Metric("int_u2", "integral of u^2", "N2.m2.s", label="integral u^2", heading="int u^2"),
-    Metric("iae_q1", "integral of |q1|", "rad.s", label="IAE q1", heading="IAE q1", width=8),
+    Metric("peak_u", "max |u|", f"[{NAME_U}]", label="peak abs(u)", heading="peak|u|", width=8),
+    Metric("int_u2", "integral of u^2", f"[{NAME_U}]2.s", label="integral u^2", heading="int u^2"),
+    Metric("iae_q1", "integral of |q1|", "[q1].s", label="IAE q1", heading="IAE q1", width=8),
     Metric("final_theta_hat", "theta_hat at the end", label="final theta_hat", fmt="{:.4g}",
            heading="theta^", width=10),
     Metric("theta_error", "final theta_hat minus the true theta; None if unknown",
            label="theta_hat - theta", heading="err", width=10),
-    Metric("ultimate_bound_q1", "max |q1| over the last 10 % of the run", "rad",
+    Metric("ultimate_bound_q1", "max |q1| over the last 10 % of the run", "[q1]",
            label="max abs(q1), last 10 %", heading="bound q1"),
-    Metric("final_q2", "q2 at the end", "rad", label="final q2", fmt="{:.4g}",
+    Metric("final_q2", "q2 at the end", "[q2]", label="final q2", fmt="{:.4g}",
            heading="q2(T)"),
     Metric("fallen_at", "first time |q1| > pi/2 after the run has been within pi/2 (a swing-up "
            "has not fallen when it arrives and stays; the start if it never arrives); None if "
@@ -74,7 +87,7 @@ METRICS = (
     Metric("duration", "simulated time", "s"),
     Metric("samples", "number of recorded samples"),
     Metric("theta_true", "the true value of the estimated parameter; None if unknown"),
-    Metric("max_abs_q1", "max |q1| over the run", "rad"),
+    Metric("max_abs_q1", "max |q1| over the run", "[q1]"),
     Metric("tail_growth", "max |q1| over the last 10 % of the run divided by its max over "
            "50-60 %: above 1 the swing grows; None if that max is 0"),
     Metric("coordinates", "per coordinate q_i: ``{band, settling_time, overshoot, final, "
@@ -150,59 +163,66 @@ def compute(result, theta_true=None, status="ok", target=None, bands=None):
     u, q2 = result[NAME_U], result["q2"] - target.get("q2", 0.0)
     q10 = q1[0]
     band = BAND * abs(q10) if q10 != 0 else 1e-4
-    finite = bool(np.all(np.isfinite(q1)) and np.all(np.isfinite(u)))
-    out = {"status": status, "duration": float(t[-1] - t[0]), "samples": int(len(t))}
-    upright = np.abs(q1) <= FALLEN_ANGLE                 # NaN is not upright
-    arrived = np.nonzero(upright)[0]
-    if len(arrived) == 0:
-        out["fallen_at"] = float(t[0])
-    else:
-        fallen = np.nonzero(~upright[arrived[0]:])[0]
-        out["fallen_at"] = float(t[arrived[0] + fallen[0]]) if len(fallen) else None
     abs_q1 = np.abs(q1)
-    outside = np.nonzero(abs_q1 > band)[0]
-    if len(outside) == 0:
-        settling = 0.0
-    elif outside[-1] == len(t) - 1:
-        settling = None
-    else:
-        settling = float(t[outside[-1] + 1] - t[0])
     past = -np.sign(q10) * q1 if q10 != 0 else abs_q1
     tail = abs_q1[int((1.0 - TAIL) * (len(t) - 1)):]
     window = abs_q1[int(0.5 * (len(t) - 1)):int(0.6 * (len(t) - 1)) + 1]
-    out.update(
-        settling_time=settling,
-        overshoot=float(max(0.0, np.nanmax(past)) / abs(q10) * 100.0) if q10 != 0 else None,
-        peak_u=float(np.nanmax(np.abs(u))),
-        int_u2=float(np.trapezoid(u ** 2, t)),
-        iae_q1=float(np.trapezoid(abs_q1, t)),
-        final_theta_hat=float(result[NAME_THETA_HAT][-1]),
-        theta_true=theta_true,
-        theta_error=(float(result[NAME_THETA_HAT][-1] - theta_true)
-                     if theta_true is not None else None),
-        ultimate_bound_q1=float(np.nanmax(tail)),
-        final_q2=float(q2[-1]),
-        max_abs_q1=float(np.nanmax(abs_q1)),
-        tail_growth=(float(np.nanmax(tail) / np.nanmax(window))
-                     if len(window) and np.nanmax(window) > 0 else None),
-    )
-    if not finite or out["fallen_at"] is not None:
-        verdict = "diverged"
-    elif settling is not None and out["ultimate_bound_q1"] <= band:
-        verdict = "converged"
-    else:
-        verdict = "bounded"
-    out["verdict"] = verdict
-    per = {}
-    limits = coordinate_bands(result, target) if bands is None else bands
-    for name in coordinates(result):
-        per[name] = _coordinate(t, result[name] - target.get(name, 0.0), limits[name])
-    times = [c["settling_time"] for c in per.values()]
-    out["state_settling_time"] = None if None in times else max(times, default=0.0)
-    q2 = per.get("q2", {})
-    out["settling_time_q2"], out["overshoot_q2"] = q2.get("settling_time"), q2.get("overshoot")
-    out["coordinates"] = per
+    theta_hat = float(result[NAME_THETA_HAT][-1])
+    out = {
+        "status": status, "duration": float(t[-1] - t[0]), "samples": int(len(t)),
+        "fallen_at": _fallen_at(t, q1),
+        "settling_time": _settling(t, q1, band),
+        "overshoot": float(max(0.0, np.nanmax(past)) / abs(q10) * 100.0) if q10 != 0 else None,
+        "peak_u": float(np.nanmax(np.abs(u))),
+        "int_u2": float(np.trapezoid(u ** 2, t)),
+        "iae_q1": float(np.trapezoid(abs_q1, t)),
+        "final_theta_hat": theta_hat,
+        "theta_true": theta_true,
+        "theta_error": theta_hat - theta_true if theta_true is not None else None,
+        "ultimate_bound_q1": float(np.nanmax(tail)),
+        "final_q2": float(q2[-1]),
+        "max_abs_q1": float(np.nanmax(abs_q1)),
+        "tail_growth": (float(np.nanmax(tail) / np.nanmax(window))
+                        if len(window) and np.nanmax(window) > 0 else None),
+    }
+    finite = bool(np.all(np.isfinite(q1)) and np.all(np.isfinite(u)))
+    out["verdict"] = _verdict(out, finite, band)
+    out.update(_whole_state(result, target, bands))
     return out
+
+
+def _fallen_at(t, q1):
+    """:data:`METRICS`' ``fallen_at`` of the deviation ``q1`` [rad] at times ``t`` [s]."""
+    upright = np.abs(q1) <= FALLEN_ANGLE                 # NaN is not upright
+    arrived = np.nonzero(upright)[0]
+    if len(arrived) == 0:
+        return float(t[0])
+    fallen = np.nonzero(~upright[arrived[0]:])[0]
+    return float(t[arrived[0] + fallen[0]]) if len(fallen) else None
+
+
+def _verdict(out, finite, band):
+    """converged (settled and the tail inside ``band``), bounded, or diverged (not finite
+    or fallen)."""
+    if not finite or out["fallen_at"] is not None:
+        return "diverged"
+    if out["settling_time"] is not None and out["ultimate_bound_q1"] <= band:
+        return "converged"
+    return "bounded"
+
+
+def _whole_state(result, target, bands):
+    """The per-coordinate metrics (``coordinates``), the whole-state settling time and
+    q2's settling and overshoot."""
+    t = result["time"]
+    limits = coordinate_bands(result, target) if bands is None else bands
+    per = {name: _coordinate(t, result[name] - target.get(name, 0.0), limits[name])
+           for name in coordinates(result)}
+    times = [c["settling_time"] for c in per.values()]
+    q2 = per.get("q2", {})
+    return {"state_settling_time": None if None in times else max(times, default=0.0),
+            "settling_time_q2": q2.get("settling_time"), "overshoot_q2": q2.get("overshoot"),
+            "coordinates": per}
 
 
 def table(rows):

@@ -23,9 +23,8 @@ from xml.etree.ElementTree import Element, SubElement, register_namespace, tostr
 from xml.sax.saxutils import unescape
 
 import fmpy.ssp
-from fmpy import read_model_description
 
-from cosim.core.fmi import FMI2_TYPE, parse_start, start_text, value_type
+from cosim.core.fmi import FMI2_TYPE, model_description, parse_start, start_text, value_type
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -61,7 +60,7 @@ def build_ssd(scenario, fmus, run="adaptive", step=None):
     elements = SubElement(system, _q("ssd", "Elements"))
     qualified = []
     for comp, fmu in loop.components.items():
-        md = read_model_description(str(fmus[fmu]))
+        md = model_description(fmus[fmu])
         c = SubElement(elements, _q("ssd", "Component"), name=comp,
                        source=f"resources/{fmu}.fmu", type="application/x-fmu-sharedlibrary")
         connectors = SubElement(c, _q("ssd", "Connectors"))

@@ -250,7 +250,7 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
                "step": step,
                "stop": stop, "output_interval": stride * step, "theta_true": theta,
                "wall_time_s": round(time.perf_counter() - t0, 3),
-               "cosimulation_s": round(cosim_s, 3), "runs": mets}
+               "cosimulation_s": round(cosim_s, 3), "units": units, "runs": mets}
     write_json(target / "metrics.json", summary)
     return {"results": results, "metrics": mets, "dir": target, "status": status,
             "summary": summary}

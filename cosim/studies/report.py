@@ -298,6 +298,17 @@ def write_report(M, S, summaries, path="docs/reproduction.md"):
     extra = [n for n in M if n not in listed]
     judged = {n: judge_scenario(S[n], M[n], M, S) for n in listed}
     laws = {n: judge_law(S[n], M[n], M, S) for n in listed}
+    lines = _summary_lines(listed, S, judged, laws)
+    if extra:
+        lines += [TEXT["references"].format(names=", ".join(extra)), ""]
+    for n in listed:
+        lines += _scenario_lines(S[n], judged[n], laws[n], M[n], summaries[n], figdir)
+    path.write_text("\n".join(lines))
+    return path, {n: (j.verdict, j.finding) for n, j in judged.items()}
+
+
+def _summary_lines(listed, S, judged, laws):
+    """The report's title, introduction, table of verdicts and their counts."""
     lines = [f"# {TEXT['title']}", ""]
     for paragraph in TEXT["intro"]:
         lines += [paragraph.format(date=date.today().isoformat()), ""]
@@ -322,32 +333,30 @@ def write_report(M, S, summaries, path="docs/reproduction.md"):
         held = sum(1 for j in laws.values() if j and j.verdict == REPRODUCED)
         lines += [f"The inertia-estimating law's own claim: holds in {held} of "
                   f"{sum(1 for j in laws.values() if j)}.", ""]
-    if extra:
-        lines += [TEXT["references"].format(names=", ".join(extra)), ""]
-    for n in listed:
-        j, s = judged[n], S[n]
-        thesis = f"**Thesis ({s.thesis}).**" if s.thesis else "**Claim.**"
-        lines += [f"## {s.title or s.name}", ""]
-        lines += _judged_lines(f"{thesis} {s.claim_text or '-'}", j,
-                               f"**Verdict: {j.verdict}.**", rule_text(s, j))
-        law = laws[n]
-        if law:
-            lines += _judged_lines(f"**The inertia-estimating law (run `estimating`).** "
-                                   f"{s.law_claim.get('text', '')}", law,
-                                   f"**Its claim {LAW_VERDICTS[law.verdict]}.**",
-                                   _law_rule(s, law))
-        runs = list(M[n])
-        lines += ["| metric | " + " | ".join(runs) + " |", "| --- |" + " --- |" * len(runs)]
-        for metric in (m for m in METRICS if m.label):
-            cells = []
-            for r in runs:
-                v = M[n][r].get(metric.name)
-                cells.append("-" if v is None else metric.fmt.format(v))
-            lines.append(f"| {metric.row} | " + " | ".join(cells) + " |")
-        lines.append("")
-        src = summaries[n]["dir"]
-        for fig in sorted(Path(src).glob("*.png")):
-            shutil.copy2(fig, figdir / fig.name)
-            lines += [f"![{fig.stem}](figures/{fig.name})", ""]
-    path.write_text("\n".join(lines))
-    return path, {n: (j.verdict, j.finding) for n, j in judged.items()}
+    return lines
+
+
+def _scenario_lines(s, judged, law, metrics, summary, figdir):
+    """One scenario's section: its claims and verdicts, the metrics of its runs (in the
+    units its FMUs declare for the signals) and its figures, copied into ``figdir``."""
+    thesis = f"**Thesis ({s.thesis}).**" if s.thesis else "**Claim.**"
+    lines = [f"## {s.title or s.name}", ""]
+    lines += _judged_lines(f"{thesis} {s.claim_text or '-'}", judged,
+                           f"**Verdict: {judged.verdict}.**", rule_text(s, judged))
+    if law:
+        lines += _judged_lines(f"**The inertia-estimating law (run `estimating`).** "
+                               f"{s.law_claim.get('text', '')}", law,
+                               f"**Its claim {LAW_VERDICTS[law.verdict]}.**",
+                               _law_rule(s, law))
+    runs = list(metrics)
+    units = summary.get("summary", {}).get("units", {})
+    lines += ["| metric | " + " | ".join(runs) + " |", "| --- |" + " --- |" * len(runs)]
+    for metric in (m for m in METRICS if m.label):
+        cells = ["-" if metrics[r].get(metric.name) is None
+                 else metric.fmt.format(metrics[r][metric.name]) for r in runs]
+        lines.append(f"| {metric.row(units)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for fig in sorted(Path(summary["dir"]).glob("*.png")):
+        shutil.copy2(fig, figdir / fig.name)
+        lines += [f"![{fig.stem}](figures/{fig.name})", ""]
+    return lines
