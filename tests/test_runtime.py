@@ -62,11 +62,12 @@ def test_every_generated_file_starts_with_the_banner():
 
 
 def test_an_unknown_unit_is_refused_with_the_known_ones():
-    assert runtime._unit("", "[parameters] x") is None and runtime._unit(None, "w") is None
-    assert runtime._unit("N.m", "[parameters] x") == "N.m"
-    assert runtime._unit("N/m", "[parameters] x") == "N/m"        # composed: accepted
+    fmu_unit = runtime.parts.fmu_unit
+    assert fmu_unit("", "[parameters] x") is None and fmu_unit(None, "w") is None
+    assert fmu_unit("N.m", "[parameters] x") == "N.m"
+    assert fmu_unit("N/m", "[parameters] x") == "N/m"        # composed: accepted
     with pytest.raises(codegen.CodegenError) as err:
-        runtime._unit("furlong", "[parameters] x")
+        fmu_unit("furlong", "[parameters] x")
     assert str(err.value) == (f"[parameters] x: unit 'furlong': 'furlong' is not one of "
                               f"{', '.join(UNITS)}")
 
@@ -109,12 +110,12 @@ def test_step_integral_closed_form_and_fallback():
     import sympy as sp
 
     t, h, w, a = sp.symbols("t step_size w a", real=True)
-    exact = runtime._step_integral(sp.sin(w * t), t, h)
+    exact = runtime.controller.step_integral(sp.sin(w * t), t, h)
     assert sp.simplify(exact - (sp.cos(w * t) - sp.cos(w * (t + h))) / w) == 0
     assert exact.free_symbols == {t, h, w}                  # the parameters are given back
-    assert runtime._step_integral(sp.sin(sp.sin(t)), t, h) == h * sp.sin(sp.sin(t))
-    assert runtime._step_integral(t ** a, t, h) == h * t ** a
-    assert runtime._step_integral(sp.Integer(3), t, h) == 3 * h
+    assert runtime.controller.step_integral(sp.sin(sp.sin(t)), t, h) == h * sp.sin(sp.sin(t))
+    assert runtime.controller.step_integral(t ** a, t, h) == h * t ** a
+    assert runtime.controller.step_integral(sp.Integer(3), t, h) == 3 * h
 
 
 def test_a_coordinate_without_text_is_described_by_its_name():

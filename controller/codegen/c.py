@@ -156,7 +156,7 @@ def c_model(parameters, methods, constants=None, doc="", origin="sympy expressio
                else _plain_c(m, levels0, consts, printer, prefix)) for m in methods]
     big = prefix.upper()
     r = rk4[0] if rk4 else None
-    temps, assigns, const_values, rate = _init_program(params, constants, consts, r)
+    program = _init_program(params, constants, consts, r)
     stored = [p.name for p in params] + [s.name for s, _ in consts.values()] + list(constants)
     lines = [f"/* {_comment(banner(origin, generator))} */",
              f"/* {_comment(doc)} */" if doc.strip() else "",
@@ -166,6 +166,23 @@ def c_model(parameters, methods, constants=None, doc="", origin="sympy expressio
              "typedef struct {",
              "    double " + ", ".join(stored + ["max_substep", "max_h"]) + ";",
              f"}} {prefix}Model;", ""]
+    lines += _init_c(params, consts, program, r, printer, prefix)
+    for body in bodies:
+        lines += body + [""]
+    lines.append(f"static const char *const {big}MODEL_STORED[] = "
+                 f"{{{', '.join(_c_str(n) for n in stored)}}};")
+    if any("idapbc_chebyshev(" in ln for ln in lines):
+        at = lines.index("#include <math.h>") + 1
+        lines[at:at] = ["", *CHEBYSHEV_C.rstrip("\n").split("\n")]
+    return "\n".join(lines) + "\n"
+
+
+def _init_c(params, consts, program, r, printer, prefix):
+    """``model_init``: the parameters and every parameter-only subexpression stored (the
+    ``program`` of :func:`~controller.codegen.program._init_program`), the substep set from
+    the rate of the RK4 method ``r``, and 1 + the position of the first value that is not
+    finite returned (else 0)."""
+    temps, assigns, const_values, rate = program
     init = [f"static int {prefix}model_init({prefix}Model *self, const double *params, "
             "double max_substep)" if prefix else
             "static int model_init(Model *self, const double *params, double max_substep)",
@@ -185,16 +202,7 @@ def c_model(parameters, methods, constants=None, doc="", origin="sympy expressio
     checked = [s.name for s, _ in temps + assigns] + [f"self->{c}" for c, _ in const_values]
     for i, name in enumerate(checked):      # as the Python __init__: all finite or refused
         init.append(f"    if (!isfinite({name})) return {i + 1};")
-    init += ["    return 0;", "}", ""]
-    lines += init
-    for body in bodies:
-        lines += body + [""]
-    lines.append(f"static const char *const {big}MODEL_STORED[] = "
-                 f"{{{', '.join(_c_str(n) for n in stored)}}};")
-    if any("idapbc_chebyshev(" in ln for ln in lines):
-        at = lines.index("#include <math.h>") + 1
-        lines[at:at] = ["", *CHEBYSHEV_C.rstrip("\n").split("\n")]
-    return "\n".join(lines) + "\n"
+    return init + ["    return 0;", "}", ""]
 
 
 def _comment(text):

@@ -389,12 +389,68 @@ class _Rk4Program:
     body: list
 
 
-def _rk4_program(m, levels0, consts, printer):
-    t, states, inputs = m.time, m.states, m.inputs
-    levels = dict(levels0)
-    levels.update({u: 1 for u in inputs})
-    levels[t] = 2
-    levels.update({x: 3 for x in states})
+@dataclass
+class _Rk4Blocks:
+    """An RK4 step's right-hand side lifted by level, one cse per block: the block ``u`` of
+    the inputs and parameters (entries ``(symbol, body)``, temps, reduced bodies), the time
+    block ``t`` likewise, the stage's outputs ``x``; whether a stage reads the time, and the
+    states it reads."""
+
+    time: object
+    states: tuple
+    u_entries: list
+    u_temps: list
+    u_red: list
+    t_entries: list
+    t_temps: list
+    t_red: list
+    x_temps: list
+    x_red: list
+    uses_time: bool
+    used_states: list
+
+    def once(self, P):
+        """The statements of the block ``u``, computed once per call."""
+        if not self.u_entries:
+            return []
+        return ([("#", "once per step: inputs and parameters only")]
+                + [(s.name, P(e)) for s, e in self.u_temps]
+                + [(s.name, P(e)) for (s, _), e in zip(self.u_entries, self.u_red)])
+
+    def time_block(self, tname, P):
+        """The statements of the time block at the stage time ``tname``."""
+        sub = {self.time: sp.Symbol(tname)}
+        return ([(s.name, P(e.xreplace(sub))) for s, e in self.t_temps]
+                + [(s.name, P(e.xreplace(sub)))
+                   for (s, _), e in zip(self.t_entries, self.t_red)])
+
+    def stage(self, k, tname, P):
+        """Stage ``k`` at the time ``tname``: ``_f<k>_<j>`` of ``_y<j>`` (stage 1: of x)."""
+        states = self.states
+        sub = {x: (x if k == 1 else sp.Symbol(f"_y{j}")) for j, x in enumerate(states)}
+        if self.uses_time:
+            sub[self.time] = sp.Symbol(tname)
+        temp_syms = {s for s, _ in self.x_temps}
+        out_names = [f"_f{k}_{j}" for j in range(len(states))]
+        renamed, direct = {}, []
+        for j, e in enumerate(self.x_red):
+            if e in temp_syms and e not in renamed:
+                renamed[e] = sp.Symbol(out_names[j])
+            else:
+                direct.append(j)
+        sub.update(renamed)
+        out = [("#", f"stage {k}")]
+        for s, e in self.x_temps:
+            out.append((sub.get(s, s).name, P(e.xreplace(sub))))
+        for j in direct:
+            out.append((out_names[j], P(self.x_red[j].xreplace(sub))))
+        return out
+
+
+def _rk4_blocks(m, levels, consts):
+    """``(blocks, used)``: the :class:`_Rk4Blocks` of ``m`` at ``levels`` (parameter-only
+    parts lifted into ``consts``) and the names of the level-0 symbols they read."""
+    t, states = m.time, m.states
     blk_u, blk_t = {}, {}
     lifter = _Lifter(levels, [consts, blk_u, blk_t], ["_c", "_v", "_w"])
     outs = [lifter.lift(e, 3) for e in m.outputs]
@@ -403,61 +459,42 @@ def _rk4_program(m, levels0, consts, printer):
     t_temps, t_red = _cse([b for _, b in t_entries], "_w", len(t_entries))
     x_temps, x_red = _cse(outs, "_x", 0)
     used = _used_constants(levels, consts, u_temps + t_temps + x_temps, u_red + t_red + x_red)
-    P = printer.doprint
-    stage_syms = set()
-    for s, e in x_temps:
-        stage_syms |= e.free_symbols
-    for e in x_red:
-        stage_syms |= e.free_symbols
+    stage_syms = set().union(*(e.free_symbols for _, e in x_temps),
+                             *(e.free_symbols for e in x_red))
     uses_time = bool(t_entries) or t in stage_syms     # (a level-2 entry is a function of t)
     used_states = [j for j, x in enumerate(states) if x in stage_syms]
+    return _Rk4Blocks(t, states, u_entries, u_temps, u_red, t_entries, t_temps, t_red,
+                      x_temps, x_red, uses_time, used_states), used
 
-    pre = []
-    if u_entries:
-        pre.append(("#", "once per step: inputs and parameters only"))
-        pre += [(s.name, P(e)) for s, e in u_temps]
-        pre += [(s.name, P(e)) for (s, _), e in zip(u_entries, u_red)]
 
-    def time_block(tname):
-        sub = {t: sp.Symbol(tname)}
-        return ([(s.name, P(e.xreplace(sub))) for s, e in t_temps]
-                + [(s.name, P(e.xreplace(sub))) for (s, _), e in zip(t_entries, t_red)])
-
-    def stage(k, tname):
-        sub = {x: (x if k == 1 else sp.Symbol(f"_y{j}")) for j, x in enumerate(states)}
-        if uses_time:
-            sub[t] = sp.Symbol(tname)
-        temp_syms = {s for s, _ in x_temps}
-        out_names = [f"_f{k}_{j}" for j in range(len(states))]
-        renamed, direct = {}, []
-        for j, e in enumerate(x_red):
-            if e in temp_syms and e not in renamed:
-                renamed[e] = sp.Symbol(out_names[j])
-            else:
-                direct.append(j)
-        sub.update(renamed)
-        out = [("#", f"stage {k}")]
-        for s, e in x_temps:
-            out.append((sub.get(s, s).name, P(e.xreplace(sub))))
-        for j in direct:
-            out.append((out_names[j], P(x_red[j].xreplace(sub))))
-        return out
-
+def _rk4_program(m, levels0, consts, printer):
+    """The :class:`_Rk4Program` of the RK4 method ``m``: its blocks once per call, then per
+    substep the four stages at the times ``_t1``, ``_t2`` (stages 2 and 3) and ``_t3``, and
+    the update of the state."""
+    t, states, inputs = m.time, m.states, m.inputs
+    levels = dict(levels0)
+    levels.update({u: 1 for u in inputs})
+    levels[t] = 2
+    levels.update({x: 3 for x in states})
+    blocks, used = _rk4_blocks(m, levels, consts)
+    P = printer.doprint
+    uses_time = blocks.uses_time
     body = []
     if uses_time:
         body.append(("_t1", f"{t.name} + _i * _dt"))
-    body += time_block("_t1")
-    body += stage(1, "_t1")
+    body += blocks.time_block("_t1", P)
+    body += blocks.stage(1, "_t1", P)
     if uses_time:
         body.append(("_t2", "_t1 + _half"))
-    body += time_block("_t2")
+    body += blocks.time_block("_t2", P)
     for k, coef in ((2, "_half"), (3, "_half"), (4, "_dt")):
         if k == 4:
             if uses_time:
                 body.append(("_t3", "_t1 + _dt"))
-            body += time_block("_t3")
-        body += [(f"_y{j}", f"{states[j].name} + {coef} * _f{k - 1}_{j}") for j in used_states]
-        body += stage(k, "_t2" if k < 4 else "_t3")
+            body += blocks.time_block("_t3", P)
+        body += [(f"_y{j}", f"{states[j].name} + {coef} * _f{k - 1}_{j}")
+                 for j in blocks.used_states]
+        body += blocks.stage(k, "_t2" if k < 4 else "_t3", P)
     body += [(x.name, f"{x.name} + _sixth * (_f1_{j} + 2.0 * (_f2_{j} + _f3_{j}) + _f4_{j})")
              for j, x in enumerate(states)]
-    return _Rk4Program(levels, used, pre, body)
+    return _Rk4Program(levels, used, blocks.once(P), body)

@@ -141,26 +141,9 @@ def python_class(name, parameters, methods, constants=None, doc="", origin="symp
     init = _init_lines(params, constants, consts, rk4[0] if rk4 else None, bodies)
     head = banner(origin, generator)
     lines = [f"# {head}", "import math", "", "", f"class {name}:"]
-    text = _docstring(doc) + "\n\n    " if doc.strip() else ""
-    lines.append(f'    """{text}{_docstring(head)}"""')
-    lines.append("")
-    lines.append(f"    PARAMETERS = {tuple(pnames)!r}")
-    lines.append(f"    CONSTANTS = {tuple(constants)!r}")
-    if rk4:
-        r = rk4[0]
-        lines += [f"    MAX_SUBSTEPS = {r.max_substeps!r}",
-                  f"    STATES = {tuple(x.name for x in r.states)!r}    # of {r.name}",
-                  f"    INPUTS = {tuple(u.name for u in r.inputs)!r}",
-                  f"    STATE_ARG = {r.state_arg!r}"]
-    lines.append("")
+    lines += _class_head(doc, head, pnames, constants, rk4[0] if rk4 else None)
     lines += ["    " + ln for ln in init]
-    lines += ["", "    @classmethod",
-              "    def from_params(cls, params, **kwargs):",
-              '        """An instance with the parameters taken from a mapping or an object\'s '
-              'attributes."""',
-              "        get = params.__getitem__ if hasattr(params, 'keys') else "
-              "params.__getattribute__",
-              "        return cls(*[get(n) for n in cls.PARAMETERS], **kwargs)"]
+    lines += ["", *_FROM_PARAMS]
     for m, (body, _) in zip(methods, bodies):
         lines.append("")
         lines += ["    " + ln for ln in body]
@@ -169,6 +152,33 @@ def python_class(name, parameters, methods, constants=None, doc="", origin="symp
     source = "\n".join(lines) + "\n"
     compile(source, f"<generated {name}>", "exec")     # a syntax error is ours: fail here
     return source
+
+
+def _class_head(doc, head, pnames, constants, rk4):
+    """The class's docstring (``doc``, then the banner ``head``) and its tables: the
+    parameters, the constants and, with the RK4 method ``rk4``, its substeps, states and
+    inputs."""
+    text = _docstring(doc) + "\n\n    " if doc.strip() else ""
+    lines = [f'    """{text}{_docstring(head)}"""', "",
+             f"    PARAMETERS = {tuple(pnames)!r}",
+             f"    CONSTANTS = {tuple(constants)!r}"]
+    if rk4 is not None:
+        lines += [f"    MAX_SUBSTEPS = {rk4.max_substeps!r}",
+                  f"    STATES = {tuple(x.name for x in rk4.states)!r}    # of {rk4.name}",
+                  f"    INPUTS = {tuple(u.name for u in rk4.inputs)!r}",
+                  f"    STATE_ARG = {rk4.state_arg!r}"]
+    return lines + [""]
+
+
+#: The generated ``from_params`` (a class method, indented in the class).
+_FROM_PARAMS = [
+    "    @classmethod",
+    "    def from_params(cls, params, **kwargs):",
+    '        """An instance with the parameters taken from a mapping or an object\'s '
+    'attributes."""',
+    "        get = params.__getitem__ if hasattr(params, 'keys') else "
+    "params.__getattribute__",
+    "        return cls(*[get(n) for n in cls.PARAMETERS], **kwargs)"]
 
 
 def _init_lines(params, constants, consts, rk4, bodies):
