@@ -8,6 +8,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from cosim import scenarios
 from cosim.running import plots
+from tests.figure_helpers import drawn_figures
 
 
 def _table(n=20000, theta=2e-5, stop=600.0):
@@ -25,14 +26,7 @@ def _table(n=20000, theta=2e-5, stop=600.0):
 
 
 def _figure(monkeypatch, tmp_path, name, theta=2e-5):
-    drawn = []
-
-    class Recorded(plots.Figure):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            drawn.append(self)
-
-    monkeypatch.setattr(plots, "Figure", Recorded)
+    drawn = drawn_figures(monkeypatch)
     s = scenarios.load(name)
     results = {"standard": _table(theta=0.0), "adaptive": _table(theta=theta)}
     plots.scenario_figure(s, results, tmp_path / f"{name}.png", theta_true=theta)

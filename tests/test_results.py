@@ -8,6 +8,7 @@ import pytest
 from cosim.running import plots
 from cosim import scenarios
 from cosim.core.results import write_csv, write_json
+from tests.figure_helpers import drawn_figures
 
 
 @pytest.fixture
@@ -44,14 +45,7 @@ def test_a_failed_write_leaves_no_file(tmp_path):
 
 def _figure(monkeypatch, tmp_path, name):
     """Draw the scenario figure of ``name`` on made-up data; returns the matplotlib figure."""
-    drawn = []
-
-    class Recorded(plots.Figure):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            drawn.append(self)
-
-    monkeypatch.setattr(plots, "Figure", Recorded)
+    drawn = drawn_figures(monkeypatch)
     s = scenarios.load(name)
     path = plots.scenario_figure(s, {"standard": _table(), "adaptive": _table()},
                                  tmp_path / f"{name}.png", theta_true=0.5)

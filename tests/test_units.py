@@ -3,6 +3,7 @@ p_0, velocities, the controller's inputs), the figures label their axes with the
 description's unknown unit is refused; and the design report of a M(q) design names what the
 designer did (the kinetic ODE, not the constant-M characteristics)."""
 
+import numpy as np
 import pytest
 from fmpy import read_model_description
 
@@ -12,6 +13,7 @@ from cosim import scenarios
 from cosim.running import plots
 from cosim.running.runner import signal_units
 from tests.paths import SYSTEMS
+from tests.figure_helpers import drawn_figures
 
 
 
@@ -36,16 +38,7 @@ def test_ball_and_beam_fmus_declare_the_balls_position_in_metres(bb_fmus):
 
 
 def test_ball_and_beam_figure_labels_q1_in_metres(bb_fmus, monkeypatch, tmp_path):
-    import numpy as np
-
-    drawn = []
-
-    class Recorded(plots.Figure):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            drawn.append(self)
-
-    monkeypatch.setattr(plots, "Figure", Recorded)
+    drawn = drawn_figures(monkeypatch)
     s = scenarios.load("ball_and_beam_regulation")
     names = ("time", "q1", "q2", "p1", "p2", "u", "theta_hat", "Hd", "yd")
     data = np.zeros(50, dtype=[(k, float) for k in names])

@@ -39,14 +39,21 @@ def _table(t, z, law):
     return out
 
 
-def continuous(scenario, run, stop=None, step=None, fmus=None):
-    """Continuous closed loop sampled at the communication points ``0, h, ..., stop``."""
+def _setup(scenario, run, stop, step, fmus):
+    """``(step, n, law, params, x0)`` of a reference run: the step [s] and number of steps
+    (the scenario's where not given), the loop's law model, the plant's parameters and its
+    initial state."""
     stop = scenario.stop if stop is None else stop
     step = scenario.step if step is None else step
     law, params, x0 = run_parts.model(scenario.loop, scenario, run,
                                       default_fmus(scenario.loop, fmus))
+    return step, int(round(stop / step)), law, params, x0
+
+
+def continuous(scenario, run, stop=None, step=None, fmus=None):
+    """Continuous closed loop sampled at the communication points ``0, h, ..., stop``."""
+    step, n, law, params, x0 = _setup(scenario, run, stop, step, fmus)
     rhs = run_parts.models(scenario.loop).rhs
-    n = int(round(stop / step))
     t_eval = np.arange(n + 1) * step
 
     def f(t, z):
@@ -61,12 +68,8 @@ def continuous(scenario, run, stop=None, step=None, fmus=None):
 
 def zero_order_hold(scenario, run, stop=None, step=None, fmus=None):
     """Sampled-data closed loop: ``u_k`` held on ``[t_k, t_k + h)``, plant by ``solve_ivp``."""
-    stop = scenario.stop if stop is None else stop
-    step = scenario.step if step is None else step
-    law, params, x0 = run_parts.model(scenario.loop, scenario, run,
-                                      default_fmus(scenario.loop, fmus))
+    step, n, law, params, x0 = _setup(scenario, run, stop, step, fmus)
     rhs = run_parts.models(scenario.loop).rhs
-    n = int(round(stop / step))
     z = np.zeros((5, n + 1))
     x = np.array(x0, dtype=float)
     for k in range(n + 1):
@@ -86,12 +89,8 @@ def zero_order_hold(scenario, run, stop=None, step=None, fmus=None):
 def direct_loop(scenario, run, stop=None, step=None, fmus=None):
     """The co-simulation's computation without FMI: the FMUs' own integrator and law called
     in a Python loop in Gauss-Seidel order. Returns the table of :func:`continuous`."""
-    stop = scenario.stop if stop is None else stop
-    step = scenario.step if step is None else step
-    law, params, x0 = run_parts.model(scenario.loop, scenario, run,
-                                      default_fmus(scenario.loop, fmus))
+    step, n, law, params, x0 = _setup(scenario, run, stop, step, fmus)
     integ = run_parts.models(scenario.loop).integrator(params)
-    n = int(round(stop / step))
     z = np.zeros((6, n + 1))
     x = tuple(float(v) for v in x0)
     t0 = 0.0
