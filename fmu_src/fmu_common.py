@@ -4,333 +4,33 @@ Runs inside the FMUs and imports nothing but the standard library. The FMI bindi
 (``fmu_fmi2.Fmi2Slave`` on pythonfmu, ``fmu_fmi3.Fmi3Slave`` on pythonfmu3) put this logic
 on their package's slave class and supply the version-specific parts: ``_KINDS`` and
 ``_ENUMS`` (the package's variable classes and enumerations), ``_ERROR`` (the error status),
-``_DefaultExperiment`` and the FMI function names.
+``_DefaultExperiment`` and the FMI function names. Beside it: the units (``fmu_units``), the
+guarded callbacks (``fmu_guards``), the start values of the model description
+(``fmu_starts``) and the binaries' finalization at exit (``fmu_exit``).
 """
-import atexit
-import ctypes
-import functools
-import glob
 import math
 import os
-import re
-import threading
-from xml.etree import ElementTree
 
 try:                                # inside an FMU, beside contract
     from contract import MAX_STATE, message
+    from fmu_guards import failure
+    from fmu_starts import model_description_path, read_parameter_starts, typed_start
+    from fmu_units import base_units
 except ImportError:                 # the package, imported by the tools
     from fmu_src.contract import MAX_STATE, message
-
-#: The units a unit may be composed of, with their SI base exponents (UnitDefinitions of
-#: FMI 2.0 and 3.0): products with ".", quotients with "/", integer powers written after
-#: the name ("m2", "s-1"), parentheses, and "1" (dimensionless): "N.m.s/rad", "1/(kg.m2)".
-UNITS = {
-    "kg": {"kg": 1},
-    "m": {"m": 1},
-    "s": {"s": 1},
-    "rad": {"rad": 1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "J": {"kg": 1, "m": 2, "s": -2},
-    "W": {"kg": 1, "m": 2, "s": -3},
-}
-_UNIT_TOKEN = re.compile(r"\s*(?:([A-Za-z]+)([+-]?[0-9]+)?|(1)(?![0-9])|([./()]))")
-
-
-def base_units(unit):
-    """``{base: exponent}`` of ``unit`` (composed of :data:`UNITS`), zeros left out, the
-    bases in the order they first appear; ``ValueError`` naming the part not understood."""
-    tokens, pos = [], 0
-    while pos < len(unit):
-        match = _UNIT_TOKEN.match(unit, pos)
-        if not match or match.end() == pos:
-            raise ValueError(f"unit {unit!r}: cannot read {unit[pos:]!r}")
-        name, power, one, op = match.groups()
-        if name is not None and name not in UNITS:
-            raise ValueError(f"unit {unit!r}: {name!r} is not one of {', '.join(UNITS)}")
-        tokens.append((name, int(power or 1)) if name else (one or op))
-        pos = match.end()
-    exponents, rest = _unit_quotient(tokens, unit)
-    if rest:
-        raise ValueError(f"unit {unit!r}: unexpected {_unit_text(rest[0])!r}")
-    return {b: e for b, e in exponents.items() if e}
-
-
-def _unit_quotient(tokens, unit):
-    """``(exponents, remaining tokens)`` of a product, divided by the products after '/'."""
-    total, tokens = _unit_product(tokens, unit)
-    while tokens and tokens[0] == "/":
-        divisor, tokens = _unit_product(tokens[1:], unit)
-        total = _unit_sum(total, {b: -e for b, e in divisor.items()})
-    return total, tokens
-
-
-def _unit_text(token):
-    return f"{token[0]}{token[1] if token[1] != 1 else ''}" if isinstance(token, tuple) \
-        else token
-
-
-def _unit_sum(a, b):
-    """The exponents of a product, the bases in the order they first appear."""
-    out = dict(a)
-    for base, e in b.items():
-        out[base] = out.get(base, 0) + e
-    return out
-
-
-def _unit_product(tokens, unit):
-    total = {}
-    while True:
-        if not tokens:
-            raise ValueError(f"unit {unit!r}: a factor is missing at the end")
-        head, tokens = tokens[0], tokens[1:]
-        if head == "(":
-            factor, tokens = _unit_quotient(tokens, unit)
-            if not tokens or tokens[0] != ")":
-                raise ValueError(f"unit {unit!r}: a parenthesis is not closed")
-            tokens = tokens[1:]
-        elif head == "1":
-            factor = {}
-        elif isinstance(head, tuple):
-            factor = {b: e * head[1] for b, e in UNITS[head[0]].items()}
-        else:
-            raise ValueError(f"unit {unit!r}: unexpected {_unit_text(head)!r}")
-        total = _unit_sum(total, factor)
-        if not tokens or tokens[0] != ".":
-            return total, tokens
-        tokens = tokens[1:]
-
+    from fmu_src.fmu_guards import failure
+    from fmu_src.fmu_starts import model_description_path, read_parameter_starts, typed_start
+    from fmu_src.fmu_units import base_units
 
 #: Model metadata the bindings copy into the model description.
 METADATA = ("author", "description", "version", "license", "copyright")
-
-
-# pythonfmu and pythonfmu3 turn a Python exception in a slave callback into a fatal status,
-# release the instance's Python objects and release them again when the instance is freed;
-# a later garbage collection then crashes the host. A finite float can still overflow
-# (x**2 of 1e200 raises OverflowError), so the slaves' callbacks are wrapped: whatever they
-# raise is logged with status error and turned into the refusal the FMUs use anyway.
-def _failure(err):
-    return message("failure", kind=type(err).__name__, error=str(err))
-
-
-def _variable_named(var, vr):
-    """``phi (value reference 14), an Integer`` for the access messages."""
-    if var is None:
-        return message("no_variable", vr=str(vr))
-    kind = type(var).__name__
-    article = "an" if kind[:1] in "AEIOU" else "a"
-    return message("variable", name=var.name, vr=str(vr), article=article, kind=kind)
-
-
-def checked_get(function, kind, placeholder, get):
-    """The package's getter ``get`` (e.g. pythonfmu's ``Fmi2Slave.get_integer``) for the FMI
-    function ``function``, refusing a value reference that is not a variable of class
-    ``kind``: pythonfmu and pythonfmu3 would raise TypeError (KeyError for an unknown one),
-    which their C++ turns into status fatal. Instead one line with status error names the
-    variable and the host gets ``placeholder`` for every value. (The C++ of both packages
-    has no path from Python to status error for a get or set: a return is OK, an exception
-    fatal.)"""
-    def getter(self, vrs):
-        variables = self.vars
-        for vr in vrs:
-            var = variables.get(vr)
-            if not isinstance(var, kind):
-                self.log_error(f"{self.modelName}: " + message(
-                    "get_wrong_type", call=function, variable=_variable_named(var, vr),
-                    placeholder=repr(placeholder)))
-                return [placeholder] * len(vrs)
-        return get(self, vrs)
-    return getter
-
-
-def checked_set(function, kind, set_):
-    """The package's setter ``set_`` for the FMI function ``function``, refusing (as
-    :func:`checked_get`) a value reference that is not a variable of class ``kind``: nothing
-    is set, one line with status error names the variable, and the instance refuses every
-    later step (discard), as a host that went on would run a configuration it did not
-    ask for. A successful set drops the cached outputs."""
-    def setter(self, vrs, values):
-        variables = self.vars
-        for vr in vrs:
-            var = variables.get(vr)
-            if not isinstance(var, kind):
-                self.refuse(message("set_wrong_type", call=function,
-                                    variable=_variable_named(var, vr)))
-                return
-        set_(self, vrs, values)
-        self._out = None
-    return setter
-
-
-def guarded_step(step):
-    """Wrap ``do_step``: an exception is logged and the step refused (discard)."""
-    @functools.wraps(step)
-    def do_step(self, current_time, step_size):
-        try:
-            return step(self, current_time, step_size)
-        except Exception as err:
-            self.log_error(f"{self.modelName}: " + message(
-                "step_failed", t=f"{current_time:.6g}", error=_failure(err)))
-            return False
-    return do_step
-
-
-def guarded_initialization(initialize):
-    """Wrap ``exit_initialization_mode``: an exception refuses the configuration."""
-    @functools.wraps(initialize)
-    def exit_initialization_mode(self):
-        try:
-            return initialize(self)
-        except Exception as err:
-            return self.refuse(f"initialization failed ({_failure(err)})")
-    return exit_initialization_mode
-
-
-def guarded_outputs(outputs):
-    """Wrap ``_outputs``: an exception gives fail-safe zeros (logged, not cached)."""
-    @functools.wraps(outputs)
-    def _outputs(self):
-        try:
-            return outputs(self)
-        except Exception as err:
-            self.log_error(f"{self.modelName}: outputs failed ({_failure(err)}) for inputs "
-                           f"{self.inputs}; fail-safe zeros until they can be computed")
-            return (0.0,) * len(self._output_index)
-    return _outputs
-
-
-# -- pythonfmu's use after free at exit ----------------------------------------------------
-# pythonfmu's export library (pythonfmu 0.6.4 to 0.7.0, pythonfmu3 0.3.4), the FMU's binary,
-# keeps its Python state in a file-level std::shared_ptr and resets it from an
-# __attribute__((destructor)) onLibraryUnload(). The library never unloads before exit (its
-# STB_GNU_UNIQUE symbols make it NODELETE), so at exit() the C++ runtime destroys the static
-# first, freeing its 128-byte block, and _dl_fini then runs onLibraryUnload, which decrements
-# a word inside the freed block: valgrind sees it on every run, and glibc aborts now and then
-# ("corrupted double-linked list", exit code 134). Calling the library's exported
-# finalizePythonInterpreter() while the process still runs empties the static, and both
-# exit-time steps then touch nothing.
-_EXIT_FINALIZED = set()
-
-
-def _finalize_loaded_binaries(paths):
-    """Call finalizePythonInterpreter() of each of ``paths`` that is loaded in the process.
-
-    Only on the process's main thread: that is where a Python host's interpreter exits.
-    When the FMU's library started the interpreter itself (a host not written in Python),
-    this runs inside that library's own exit-time teardown, on its interpreter thread, where
-    the call would release the state a second time; then nothing is done."""
-    if threading.get_native_id() != os.getpid():
-        return
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path, mode=os.RTLD_NOW | os.RTLD_NOLOAD)   # only if loaded
-            finalize = lib.finalizePythonInterpreter
-        except (OSError, AttributeError):
-            continue
-        finalize.restype, finalize.argtypes = None, []
-        finalize()
-
-
-def finalize_at_exit(resources):
-    """Register, once per FMU, a Python exit handler that calls finalizePythonInterpreter()
-    of the FMU's binaries (``<unzipdir>/binaries/*/*``, next to ``resources``) that are
-    loaded: in a Python host (fmpy, our master) the use after free above is then gone.
-    Never raises; does nothing outside a POSIX system or an unzipped FMU."""
-    try:
-        if os.name != "posix" or not hasattr(os, "RTLD_NOLOAD"):
-            return
-        if model_description_path(resources) is None:
-            return
-        root = os.path.dirname(os.path.normpath(resources))
-        if root in _EXIT_FINALIZED:
-            return
-        paths = sorted(p for p in glob.glob(os.path.join(root, "binaries", "*", "*"))
-                       if p.endswith((".so", ".dylib")))
-        _EXIT_FINALIZED.add(root)
-        atexit.register(_finalize_loaded_binaries, paths)
-    except Exception:
-        pass
-
-
-# -- start values from the FMU's own model description ------------------------------------
-# FMI: a parameter's start value in modelDescription.xml is the value the FMU uses unless the
-# importer sets another. pythonfmu and pythonfmu3 slaves take their defaults from Python code,
-# so after the variables are registered the slave reads its own modelDescription.xml (the
-# parent directory of ``resources``) and takes the start values that differ from the code's
-# (an SSP export writes the scenario's values there, for hosts that ignore parameter bindings).
-
-# -- the FMI type vocabulary of the slaves and the tools (cosim.core.fmi reads it) ----------
-#: Each FMI 2.0 and FMI 3.0 type name of the variables the FMUs use, as its FMI 2.0 name.
-FMI2_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean",
-             "Float64": "Real", "Int32": "Integer"}
-#: The texts of an FMI Boolean start value.
-BOOLEAN_TEXT = {"true": True, "1": True, "false": False, "0": False}
-
-
-def parse_start(typ, text):
-    """The start attribute ``text`` of FMI type ``typ`` (any name of :data:`FMI2_TYPE`) as
-    its Python value; ValueError if it is not one."""
-    text = text.strip()
-    typ = FMI2_TYPE[typ]
-    if typ == "Real":
-        return float(text)                  # xs:double: INF, -INF, NaN parse too
-    if typ == "Integer":
-        return int(text)
-    if text not in BOOLEAN_TEXT:
-        raise ValueError(f"{text!r} is not a boolean")
-    return BOOLEAN_TEXT[text]
-
-
-#: Model-description element of each variable kind (FMI 2.0 child of ScalarVariable, FMI 3.0
-#: the variable element itself) and the binding's name of that kind.
-_START_KINDS = {tag: name.lower() for tag, name in FMI2_TYPE.items()}
-
-
-def _typed_start(kind, text):
-    """The start attribute ``text`` as ``kind``'s Python value; ValueError if it is not one."""
-    return parse_start(kind.capitalize(), text)
-
-
-def model_description_path(resources):
-    """``<unzipdir>/modelDescription.xml`` for the ``resources`` directory the host gave, or
-    None when ``resources`` is not an FMU's resources directory (e.g. at build time, when
-    pythonfmu passes the script's own directory)."""
-    if not isinstance(resources, str) or not resources:
-        return None
-    folder = os.path.normpath(resources)
-    if os.path.basename(folder) != "resources":
-        return None
-    return os.path.join(os.path.dirname(folder), "modelDescription.xml")
-
-
-def read_parameter_starts(path, model_name):
-    """``{name: (kind, start text)}`` of the parameters declared in the model description at
-    ``path`` (FMI 2.0 or 3.0). Raises (OSError, ElementTree.ParseError, ValueError) when it
-    cannot be read or describes another model; the caller catches."""
-    root = ElementTree.parse(path).getroot()
-    if root.tag != "fmiModelDescription" or root.get("modelName") != model_name:
-        raise ValueError(f"it describes model {root.get('modelName')!r}, not {model_name!r}")
-    variables = root.find("ModelVariables")
-    out = {}
-    for var in (variables if variables is not None else ()):
-        if var.get("causality") != "parameter":
-            continue
-        typed = var if var.tag != "ScalarVariable" else next(
-            (child for child in var if child.tag in _START_KINDS), None)
-        if typed is None or typed.tag not in _START_KINDS:
-            raise ValueError(f"parameter {var.get('name')!r} has type "
-                             f"{getattr(typed, 'tag', None)!r}")
-        if typed.get("start") is not None:
-            out[var.get("name")] = (_START_KINDS[typed.tag], typed.get("start"))
-    return out
-
 
 class SlaveLogic:
     """Version-neutral slave behaviour; mixed in before the FMI binding's slave class.
 
     A refused configuration is logged with status error (naming the parameter and the rule)
     and every later step is refused (discard). No callback raises: the slaves wrap theirs in
-    :func:`guarded_step`, :func:`guarded_initialization` and :func:`guarded_outputs`.
+    ``fmu_guards.guarded_step``, ``guarded_initialization`` and ``guarded_outputs``.
 
     Inputs live in the list ``self.inputs`` and outputs come from one tuple computed by
     ``self._outputs()`` and cached in ``self._out`` until an input or the state changes;
@@ -372,7 +72,7 @@ class SlaveLogic:
                 var = params.get(name)
                 if var is None or not isinstance(var, self._KINDS[kind]) or var.setter is None:
                     raise ValueError(f"parameter {name!r} ({kind}) is not one of this slave's")
-                value = _typed_start(kind, text)
+                value = typed_start(kind, text)
                 current = var.getter()
                 if current != value or type(current) is not type(value):
                     changes.append((var, current, value))
@@ -390,7 +90,7 @@ class SlaveLogic:
             try:
                 status = getattr(type(self._ERROR), "warning", self._ERROR)
                 self.log(f"{self.modelName}: start values of {path} not applied "
-                         f"({_failure(err)}); the built-in defaults are used", status)
+                         f"({failure(err)}); the built-in defaults are used", status)
             except Exception:
                 pass
             return {}
@@ -455,7 +155,7 @@ class SlaveLogic:
     # The bindings use these two as their fmi2GetReal/fmi3GetFloat64 and SetReal/SetFloat64
     # callbacks directly (no extra call per FMI call); ``_get_other_reals`` and
     # ``_set_other_reals`` are their package's own methods, for parameters and the like,
-    # behind :func:`checked_get` and :func:`checked_set`.
+    # behind ``fmu_guards.checked_get`` and ``checked_set``.
     def _get_reals(self, vrs):
         index = self._output_index
         try:
@@ -555,7 +255,7 @@ class SlaveLogic:
                     by_name[name].setter(value)
             self.restored()
         except Exception as err:                # a state from elsewhere: refuse, never raise
-            self.refuse(f"restoring the FMU state failed ({_failure(err)})")
+            self.refuse(f"restoring the FMU state failed ({failure(err)})")
 
     def restored(self):
         """Rebuild what is derived from parameters after a state was restored."""

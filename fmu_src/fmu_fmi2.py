@@ -13,7 +13,10 @@ from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, F
                        Fmi2Variability, Integer, Real as _Real, String)
 from pythonfmu.enums import Fmi2Status
 
-from fmu_common import base_units, SlaveLogic, checked_get, checked_set, finalize_at_exit
+from fmu_common import SlaveLogic
+from fmu_exit import finalize_at_exit
+from fmu_guards import checked_get, checked_set
+from fmu_units import base_units
 
 #: References given back to the slave modules' namespaces (see _hold_module_namespace).
 _NAMESPACE_REFS = []

@@ -15,7 +15,10 @@ from pythonfmu3 import (Boolean, DefaultExperiment, Enumeration, Fmi3Causality, 
                         Fmi3Slave as _Base, Fmi3Status, Fmi3Variability, Float64, Int32, Int64,
                         String, UInt64, Unit)
 
-from fmu_common import METADATA, base_units, SlaveLogic, checked_get, checked_set, finalize_at_exit
+from fmu_common import METADATA, SlaveLogic
+from fmu_exit import finalize_at_exit
+from fmu_guards import checked_get, checked_set
+from fmu_units import base_units
 
 _KINDS = {"real": Float64, "integer": Int32, "boolean": Boolean}
 

@@ -7,17 +7,17 @@ A generated FMU script binds them (FMI 2.0 or 3.0) to its module::
     class FlexibleJointPlant(GeneratedPlantLogic, Fmi2Slave):
         GENERATED = GENERATED
 
-Refusals, guards and FMU state come from the shared slave logic (``fmu_common``): an invalid
-configuration is logged with status error naming the condition and refuses every step; a
-non-finite input refuses the step; nothing raises. Standard library only.
+Refusals, guards and FMU state come from the shared slave logic (``fmu_common``,
+``fmu_guards``): an invalid configuration is logged with status error naming the condition
+and refuses every step; a non-finite input refuses the step; nothing raises. Standard library only.
 """
 import math
 
 from contract import (CONTROLLER, INPUT_COORDINATES, MAX_STATE, PLANT, input_choices, message,
                       named, phi_labels)
 from contract import text as row_text
-from fmu_common import (AdaptiveLawState, guarded_initialization, guarded_outputs,
-                        guarded_step)
+from fmu_common import AdaptiveLawState
+from fmu_guards import guarded_initialization, guarded_outputs, guarded_step
 from adaptive_law import GeneratedAdaptive, INERTIA_LAWS, PLACING_LAW, InertiaEstimatingLaw
 from adaptive_law import OUTPUTS, THETA_HAT, controller_outputs
 from adaptive_law import PARAMETERS as CONTROLLER_PARAMETERS

@@ -56,7 +56,8 @@ def test_built_fmus_carry_the_loops_slave_files(tmp_path):
     built = build.build_fmus(tmp_path, names=["AdaptiveIDAPBC"])
     with zipfile.ZipFile(built["AdaptiveIDAPBC"]) as z:
         names = set(z.namelist())
-    for f in ("fmu_common.py", "fmu_fmi2.py", "generated_slave.py", "adaptive_law.py",
+    for f in ("fmu_common.py", "fmu_units.py", "fmu_guards.py", "fmu_starts.py", "fmu_exit.py",
+              "fmu_fmi2.py", "generated_slave.py", "adaptive_law.py",
               "generated_iwip_controller.py", "adaptiveidapbc_fmi2.py"):
         assert f"resources/{f}" in names, f
     # the generated runtime only: neither the hand derivation nor the plant's module

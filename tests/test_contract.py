@@ -10,7 +10,7 @@ import ast
 import re
 
 from fmu_src import contract
-from fmu_src.fmu_common import base_units
+from fmu_src.fmu_units import base_units
 from tests.paths import ROOT
 
 #: The hand-written C of the native FMUs.
@@ -107,16 +107,19 @@ def test_controller_outputs_are_named_only_in_the_contract():
     """No hand-written product module spells a controller output's name as a string: the
     slaves, writers, metrics, figures, references and studies read it from the contract
     (``CONTROLLER_OUTPUTS``, ``NAME_<NAME>``). Every module of the four packages is parsed
-    with :mod:`ast`; the exceptions of :data:`NOT_OUTPUTS` are each still there. Checked by
-    writing ``"u_adapt"`` into adaptive_law.py and ``result["theta_hat"]`` back into
-    metrics.py: each failed here, and undoing it passed."""
+    with :mod:`ast`; a variable path (``"controller.u"``) counts by its last part. The
+    exceptions of :data:`NOT_OUTPUTS` are each still there. Checked by writing
+    ``"u_adapt"`` into adaptive_law.py and ``result["theta_hat"]`` back into metrics.py, and
+    ``"controller.u"`` back into cosim/systems/generated.py's links: each failed here, and
+    undoing it passed."""
     names = output_names()
     assert {"u", "u_ida", "u_adapt", "theta_hat", "Hd", "yd", "M11_hat"} <= names
     found = {}
     for rel, text in hand_written_sources().items():
         for line, value in string_constants(text):
-            if value in names:
-                found.setdefault((rel, value), []).append(line)
+            component, dot, last = value.rpartition(".")
+            if value in names or (dot and component.isidentifier() and last in names):
+                found.setdefault((rel, last), []).append(line)
     unexpected = {key: lines for key, lines in found.items() if key not in NOT_OUTPUTS}
     assert unexpected == {}, "read the name from fmu_src/contract.py (NAME_<NAME>)"
     assert set(NOT_OUTPUTS) <= set(found), "an exception of NOT_OUTPUTS is gone: drop it"

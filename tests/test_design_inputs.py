@@ -23,7 +23,7 @@ from controller import series, symbolic, system
 from cosim import cli
 from cosim.fmus.build import build_fmus
 from cosim.systems import descriptions, generated
-from fmu_src.fmu_common import UNITS, base_units
+from fmu_src.fmu_units import UNITS, base_units
 from tests import hand_mq
 
 HERE = Path(__file__).resolve().parent / "descriptions"

@@ -5,7 +5,7 @@ pythonfmu3 0.3.4) resets a file-level std::shared_ptr from an __attribute__((des
 that runs at exit after the C++ runtime destroyed the static. valgrind shows the invalid
 read in finalizePythonInterpreter on every run; glibc aborts now and then ("corrupted
 double-linked list", exit code 134). The fix calls the exported finalizePythonInterpreter()
-while the process runs: the FMUs' slaves at interpreter exit (fmu_common.finalize_at_exit)
+while the process runs: the FMUs' slaves at interpreter exit (fmu_exit.finalize_at_exit)
 and the master after the last free and at exit (cosim.core.loading). Each host in
 tests/exit_hosts.py runs under ``PYTHONMALLOC=malloc valgrind`` with the suppressions of
 tests/valgrind-python.supp (CPython 3.11's and ld.so's own reports, present without any FMU).

@@ -330,7 +330,7 @@ def test_packaged_fmu_instantiated_alone_has_the_scenario_values(any_fmus, sim4,
                                                                  tmp_path):
     """An FMU taken out of the package and instantiated by fmpy with no start values applied
     reports the scenario's parameter values: the slave reads them from its own
-    modelDescription.xml (fmu_src/fmu_common.py). The FMUs as built report their defaults."""
+    modelDescription.xml (fmu_src/fmu_starts.py, fmu_common.py). The FMUs as built report their defaults."""
     package = packages4(any_fmus)
     values = sim4.loop.parameters(sim4, "adaptive", any_fmus)
     iface = sim4.loop.interface(any_fmus)

@@ -145,7 +145,7 @@ def test_controller_outputs_in_initialisation_mode_are_the_same(built, system, v
 
 
 # What a quantity's unit is on a coordinate in rad or in m (an FMU unit; "1" where the FMU
-# unit table, fmu_src/fmu_common.py UNITS, has no N or N.s/m: the description says the unit
+# unit table, fmu_src/fmu_units.py UNITS, has no N or N.s/m: the description says the unit
 # in words, and the cart-pole's partially linearised model is normalised anyway).
 FORCE = {"rad": {"N.m"}, "m": {"N", "1"}}
 FRICTION = {"rad": {"N.m.s/rad"}, "m": {"N.s/m", "1"}}

@@ -4,7 +4,7 @@ code itself is checked against the hand derivation in test_generated and test_sy
 import pytest
 
 from controller import codegen, runtime, system
-from fmu_src.fmu_common import UNITS
+from fmu_src.fmu_units import UNITS
 from tests.paths import SYSTEMS, c_compiler
 
 

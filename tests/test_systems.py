@@ -414,7 +414,7 @@ def test_misspelt_keys_and_clashing_names_are_refused(changes, words):
 def test_an_unknown_unit_is_named_where_it_is_written(key, where):
     """The loader refuses a unit the FMUs cannot declare, naming the table and name, before
     any design (the check the FMUs' unit definitions make)."""
-    from fmu_src.fmu_common import UNITS
+    from fmu_src.fmu_units import UNITS
 
     with pytest.raises(system.DescriptionError) as err:
         system.from_dict(_fj(**{key: "furlong"}), "<unit>")

@@ -1,6 +1,6 @@
 """The FMI type vocabulary of the tools: type names, start values as text and as Python values.
 
-The FMUs and the tools share one table (``fmu_src.fmu_common``, which runs inside the FMUs
+The FMUs and the tools share one table (``fmu_src.fmu_starts``, which runs inside the FMUs
 and needs the standard library only); this module adds what only the tools need. Types are
 named as in FMI 2.0 (``"Real"``, ``"Integer"``, ``"Boolean"``); FMI 3.0's ``Float64`` and
 ``Int32`` map to them.
@@ -10,7 +10,7 @@ import os
 
 from fmpy import read_model_description
 
-from fmu_src.fmu_common import BOOLEAN_TEXT, FMI2_TYPE, parse_start
+from fmu_src.fmu_starts import BOOLEAN_TEXT, FMI2_TYPE, parse_start
 
 __all__ = ["BOOLEAN_TEXT", "FMI2_TYPE", "KIND", "PYTHON_TYPE", "file_version",
            "model_description", "parse_start", "start_text", "typed_start", "value_type"]

@@ -13,7 +13,7 @@ double-linked list", exit 134). Its exported ``finalizePythonInterpreter()`` emp
 static while the process runs, after which both exit-time steps touch nothing. This module
 calls it after the last instance of a binary it counted is freed, and at exit for every
 pythonfmu binary it loaded (our FMUs' slaves also do the latter:
-``fmu_common.finalize_at_exit``).
+``fmu_exit.finalize_at_exit``).
 """
 import atexit
 import shutil

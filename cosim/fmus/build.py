@@ -44,8 +44,9 @@ def default_dir(fmi=2, runtime="python"):
     """The build directory of FMI version ``fmi`` and ``runtime`` (python or native)."""
     return (NATIVE_DIRS if runtime == "native" else DEFAULT_DIRS)[fmi]
 #: The FMI binding and the version-neutral slave logic every FMU of that version carries.
-_BINDING = {2: [SRC / "contract.py", SRC / "fmu_common.py", SRC / "fmu_fmi2.py"],
-            3: [SRC / "contract.py", SRC / "fmu_common.py", SRC / "fmu_fmi3.py"]}
+_COMMON = [SRC / f for f in ("contract.py", "fmu_units.py", "fmu_guards.py", "fmu_starts.py",
+                             "fmu_exit.py", "fmu_common.py")]
+_BINDING = {2: _COMMON + [SRC / "fmu_fmi2.py"], 3: _COMMON + [SRC / "fmu_fmi3.py"]}
 _STATE_OPTIONS = {2: {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
                   3: {"canGetAndSetFMUState": True, "canSerializeFMUState": True,
                       "canHandleVariableCommunicationStepSize": True}}

@@ -8,7 +8,7 @@ functions, statuses, logging, FMU state, the plant's and the controller's behavi
 model (``<Model>_model.c``, from the same symbolic design as the Python runtime: see
 :mod:`controller.codegen.c`), ``variables.c`` (written here from the model description:
 each value reference's type, causality, start value and role), ``contract.h`` (written here
-from the limits and refusal messages of :mod:`fmu_src.fmu_common`) and the FMI headers.
+from the limits and refusal messages of :mod:`fmu_src.contract`) and the FMI headers.
 ``sources/buildDescription.xml`` lists them for tools that compile source FMUs. The binary
 for this platform is compiled with fmpy's CMake project (the one
 :func:`fmpy.build.build_platform_binary` uses; CMake and a C compiler), and elsewhere than on

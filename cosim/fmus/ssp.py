@@ -10,9 +10,9 @@ shipped with fmpy.
 The FMUs under ``resources/`` carry the scenario too: their modelDescription.xml has the
 scenario's values as the parameters' start values (:func:`with_start_values`; every other
 byte of the model description and every other file of the FMU unchanged), and the slaves
-take their start values from it (``fmu_src/fmu_common.py``). So a tool that ignores the
-parameter bindings (the ecos binary without ``--parameterSet``, fmpy's ``simulate_ssp``
-without ``parameter_set``) still runs the scenario, not the nominal plant.
+take their start values from it (``fmu_src/fmu_common.py``, ``fmu_starts.py``). So a tool
+that ignores the parameter bindings (the ecos binary without ``--parameterSet``, fmpy's
+``simulate_ssp`` without ``parameter_set``) still runs the scenario, not the nominal plant.
 """
 import io
 import re

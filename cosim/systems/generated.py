@@ -22,7 +22,7 @@ from cosim.core.loop import ClosedLoop, Shape
 from cosim.core.results import _atomic_write
 from cosim.systems import descriptions
 from fmu_src.adaptive_law import GeneratedAdaptive
-from fmu_src.contract import CONTROLLER_OUTPUTS, OUT_HD, OUT_THETA_HAT, OUT_U, OUT_YD
+from fmu_src.contract import CONTROLLER_OUTPUTS, NAME_U, OUT_HD, OUT_THETA_HAT, OUT_U, OUT_YD
 from fmu_src.contract import RUNS as CONTRACT_RUNS
 
 GEN_DIR = Path("dist") / "generated"
@@ -187,7 +187,67 @@ def loop_from_files(files, name, system, **extras):
     the loop's parts (for example ``running={"stop_when": ...}``)."""
 
     P, C = _module(files["plant"]), _module(files["controller"])
-    plant_name, ctrl_name = P.NAME, C.NAME
+    state = tuple(name for name, *_ in P.STATE)
+    parts = {"fmus": _build_inputs(files, P.NAME, C.NAME), "running": _running(P, C),
+             "studies": {}}
+    for part, values in extras.items():
+        parts[part] = {**parts.get(part, {}), **values}
+    return ClosedLoop(
+        name=name, system=system,
+        components=dict(zip(COMPONENTS, (P.NAME, C.NAME))),
+        connections=_connections(P, C, state),
+        record={"plant": state, "controller": tuple(
+            CONTROLLER_OUTPUTS[i] for i in (OUT_U, OUT_THETA_HAT, OUT_HD, OUT_YD))},
+        runs=_runs(C),
+        unused={"standard": {"controller.K", "controller.theta_hat_0"}},
+        uncertainty={theta: functools.partial(_structured_dM, C, code, len(P.STATE) // 2)
+                     for code, kind, theta in C.REGRESSORS if kind == "inertia"},
+        estimate=_estimate(C) if C.REGRESSORS else None,
+        parts=parts)
+
+
+def _connections(P, C, state):
+    """The links: the state (and the sensors' angles and rates, for the law that needs them,
+    ``input_coordinates = 1``; the other laws ignore these inputs) from the plant to the
+    controller, the controller's ``u`` to the plant's first input."""
+    measured = (tuple(name for name, *_ in C.INPUTS[len(state):])
+                if getattr(C, "ESTIMATOR", None) else ())
+    return (tuple((f"plant.{v}", f"controller.{v}") for v in state + measured)
+            + tuple((f"controller.{NAME_U}", f"plant.{u}") for u, *_ in P.INPUTS[:1]))
+
+
+def _runs(C):
+    """The runs: standard and adaptive, and the estimating law's run when the controller
+    has an estimator."""
+    return {**dict(zip(RUNS, ({"controller": {"adaptive": False}},
+                              {"controller": {"adaptive": True}}))),
+            **({ESTIMATING: {"controller": {"adaptive": True, "law": 2,
+                                            "input_coordinates": 1}}}
+               if getattr(C, "ESTIMATOR", None) else {})}
+
+
+def _estimate(C):
+    """``(phi variable, {code: the parameter its theta_hat estimates})``."""
+    return ("controller.phi", {code: (f"uncertainty.{theta}" if kind == "inertia"
+                                      else f"plant.{theta}")
+                               for code, kind, theta in C.REGRESSORS})
+
+
+def _build_inputs(files, plant_name, ctrl_name):
+    """The loop's ``fmus`` part: the FMU scripts, the native models, the slaves' files."""
+    project = [_SRC / "generated_slave.py", _SRC / "adaptive_law.py"]
+    return dict(
+        scripts=files["scripts"],
+        native_models={plant_name: {"c": files["c"][plant_name], "module": files["plant"]},
+                       ctrl_name: {"c": files["c"][ctrl_name],
+                                   "module": files["controller"]}} if "c" in files else {},
+        slave_files={plant_name: [*project, files["plant"]],
+                     ctrl_name: [*project, files["controller"]]})
+
+
+def _running(P, C):
+    """The loop's ``running`` part: the monolithic references' law, plant and initial state,
+    the target and the estimates' labels."""
     codes = tuple(code for code, *_ in C.REGRESSORS)
 
     def law(values):
@@ -210,51 +270,15 @@ def loop_from_files(files, name, system, **extras):
     def initial_state(values):
         return tuple(values["plant"][f"{name}_0"] for name, *_ in P.STATE)
 
-    uncertainty = {theta: functools.partial(_structured_dM, C, code, len(P.STATE) // 2)
-                   for code, kind, theta in C.REGRESSORS if kind == "inertia"}
-    estimate = ("controller.phi", {code: (f"uncertainty.{theta}" if kind == "inertia"
-                                          else f"plant.{theta}")
-                                   for code, kind, theta in C.REGRESSORS})
     state = tuple(name for name, *_ in P.STATE)
-    # the sensors' angles and rates too, for the law that needs them (input_coordinates = 1);
-    # the other laws ignore these inputs
-    measured = (tuple(name for name, *_ in C.INPUTS[len(state):])
-                if getattr(C, "ESTIMATOR", None) else ())
-    project = [_SRC / "generated_slave.py", _SRC / "adaptive_law.py"]
     units = {name: unit for name, _, unit, _ in P.PARAMETERS}
-    parts = {
-        "fmus": dict(
-            scripts=files["scripts"],
-            native_models={plant_name: {"c": files["c"][plant_name], "module": files["plant"]},
-                           ctrl_name: {"c": files["c"][ctrl_name],
-                                       "module": files["controller"]}} if "c" in files else {},
-            slave_files={plant_name: [*project, files["plant"]],
-                         ctrl_name: [*project, files["controller"]]}),
-        "running": dict(
-            law=law, plant=plant, initial_state=initial_state,
-            rhs=lambda t, x, u, model: model.rhs(t, *x, u), integrator=lambda model: model,
-            stop_when=None,
-            target={q: value for q, value in zip(state, P.EQUILIBRIUM) if value},
-            estimate_labels={code: _label(theta, units.get(theta))
-                             for code, _, theta in C.REGRESSORS}),
-        "studies": {}}
-    for part, values in extras.items():
-        parts[part] = {**parts.get(part, {}), **values}
-    return ClosedLoop(
-        name=name, system=system,
-        components=dict(zip(COMPONENTS, (plant_name, ctrl_name))),
-        connections=tuple((f"plant.{v}", f"controller.{v}") for v in state + measured)
-        + tuple(("controller.u", f"plant.{u}") for u, *_ in P.INPUTS[:1]),
-        record={"plant": state, "controller": tuple(
-            CONTROLLER_OUTPUTS[i] for i in (OUT_U, OUT_THETA_HAT, OUT_HD, OUT_YD))},
-        runs={**dict(zip(RUNS, ({"controller": {"adaptive": False}},
-                                {"controller": {"adaptive": True}}))),
-              **({ESTIMATING: {"controller": {"adaptive": True, "law": 2,
-                                              "input_coordinates": 1}}}
-                 if getattr(C, "ESTIMATOR", None) else {})},
-        unused={"standard": {"controller.K", "controller.theta_hat_0"}},
-        uncertainty=uncertainty, estimate=estimate if C.REGRESSORS else None,
-        parts=parts)
+    return dict(
+        law=law, plant=plant, initial_state=initial_state,
+        rhs=lambda t, x, u, model: model.rhs(t, *x, u), integrator=lambda model: model,
+        stop_when=None,
+        target={q: value for q, value in zip(state, P.EQUILIBRIUM) if value},
+        estimate_labels={code: _label(theta, units.get(theta))
+                         for code, _, theta in C.REGRESSORS})
 
 
 def _label(theta, unit):
