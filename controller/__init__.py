@@ -2,8 +2,11 @@
 
 - :mod:`~controller.system`: read a description (TOML) into a ``SystemDescription``
   (``load``, exported here);
-- :mod:`~controller.symbolic`: derive the design with sympy, a ``SymbolicDesign``, and check
-  its conditions (``design``, exported here);
+- :mod:`~controller.symbolic`: derive the design with sympy, a ``SymbolicDesign``
+  (:mod:`~controller.symbolic_design`), and check its conditions (``design``, exported
+  here); its parts :mod:`~controller.constant`, :mod:`~controller.varying`,
+  :mod:`~controller.calculus`, :mod:`~controller.values`, and the inertia-estimating law's
+  design :mod:`~controller.estimation`;
 - :mod:`~controller.codegen`: the code generator: the program shared by both printers, the
   Python printer and the C printer;
 - :mod:`~controller.runtime`: the FMUs' runtime modules (Python and C) of a design;

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from controller import codegen
-from controller.symbolic import with_definitions
+from controller.values import with_definitions
 
 from .hamiltonian import leading_minors, port_hamiltonian, principal_minors, sensors
 

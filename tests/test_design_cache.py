@@ -1,6 +1,6 @@
 """The design cache (controller.cache): a kept design is the derived one, a corrupt entry is
-derived again and rewritten, the key follows the content, and ``idapbc build --system``
-designs once. Each test has a cache folder of its own (``IDAPBC_CACHE``)."""
+derived again and rewritten, the key follows the content and holds every module a design
+imports, and ``idapbc build --system`` designs once. Each test has a cache folder of its own (``IDAPBC_CACHE``)."""
 import dataclasses
 
 import pytest
@@ -9,6 +9,7 @@ import sympy as sp
 from controller import cache, symbolic
 from cosim import cli
 from cosim.systems import descriptions
+from tests import test_layers
 
 
 @pytest.fixture
@@ -116,3 +117,26 @@ def test_build_system_designs_once(own_cache, derivations, tmp_path, capsys):
     mine = [x for x in derivations if cache.fingerprint(x) == cache.fingerprint(s)]
     assert len(mine) == 1
     assert "FlexibleJoint" in capsys.readouterr().out
+
+
+def test_the_key_holds_every_module_a_design_imports():
+    """The designer's source in the key (``cache._DESIGNER``) holds every module of
+    ``controller`` and ``plant_model`` that ``controller.symbolic`` and
+    ``controller.estimation`` import, directly or through another (read by
+    tests/test_layers.py's import reader), so that a change to any of them derives the
+    designs again. Checked: ``"values"`` taken out of the list failed this test."""
+    mods = test_layers._modules()
+    todo, seen = ["controller.symbolic", "controller.estimation"], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        f = mods[name]
+        for target in test_layers.imported(name, f.read_text(), f.name == "__init__.py", mods):
+            target = test_layers._resolve(target, mods)
+            if target and target.split(".")[0] in ("controller", "plant_model"):
+                todo.append(target)
+    assert len(seen) >= 10
+    keyed = {path.resolve() for path in cache._DESIGNER}
+    assert sorted(n for n in seen if mods[n].resolve() not in keyed) == []

@@ -19,7 +19,7 @@ import pytest
 import sympy as sp
 from scipy.integrate import quad
 
-from controller import series, symbolic, system
+from controller import calculus, series, symbolic, system, values
 from cosim import cli
 from cosim.fmus.build import build_fmus
 from cosim.systems import descriptions, generated
@@ -141,10 +141,10 @@ def test_an_integrand_sympy_integrates_only_expanded_is_integrated_in_closed_for
     q1 = s.q[0]
     k, m, bb = (s.parameters[n].symbol for n in ("k", "m", "bb"))
     integrand = -3 * (k * sp.cos(q1) + 2 * m) / (bb * k * sp.cos(q1) ** 2)
-    to, _ = symbolic._positive(s)
+    to, _ = values.positive(s)
     naive = sp.integrate(sp.simplify(integrand.xreplace(to)), q1)
-    assert not symbolic._is_zero(sp.diff(naive, q1) - integrand.xreplace(to))
-    F = symbolic._integral(integrand, q1, s, "the test integrand")
+    assert not calculus.is_zero(sp.diff(naive, q1) - integrand.xreplace(to))
+    F = calculus.integral(integrand, q1, s, "the test integrand")
     assert not F.has(sp.Integral)
     vals = {qty.symbol: qty.value for qty in s.parameters.values()}
     f, g = (sp.lambdify(q1, e.subs(vals), "math") for e in (F, integrand))
@@ -158,7 +158,7 @@ def test_an_integral_without_closed_form_names_the_integrand_and_the_forms_tried
     s = dataclasses.replace(system.load(DERIVED), region={})
     q1 = s.q[0]
     with pytest.raises(symbolic.DesignFailure) as err:
-        symbolic._integral(sp.exp(sp.sin(q1)), q1, s, "the test integral")
+        calculus.integral(sp.exp(sp.sin(q1)), q1, s, "the test integral")
     text = str(err.value)
     assert "the test integral cannot be integrated in closed form" in text
     assert "integral of exp(sin(q1)) dq1" in text
@@ -171,7 +171,7 @@ def test_an_integral_without_closed_form_over_the_region_is_a_chebyshev_series()
     values equal scipy's adaptive quadrature from 0 to 1e-12 (measured 2e-16)."""
     s = system.load(DERIVED)
     q1 = s.q[0]
-    F = symbolic._integral(sp.exp(sp.sin(q1)), q1, s, "the test integral")
+    F = calculus.integral(sp.exp(sp.sin(q1)), q1, s, "the test integral")
     assert F.has(series.ChebyshevSeries) and float(F.subs(q1, 0.0)) == 0.0
     dF = sp.lambdify(q1, sp.diff(F, q1))
     Fn = sp.lambdify(q1, F)

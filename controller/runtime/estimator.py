@@ -10,7 +10,8 @@ from fmu_src.contract import CONTROLLER, INERTIA_ENTRIES, named
 from fmu_src.contract import text as row_text
 
 from .. import codegen
-from ..symbolic import estimation_design, parameter_values
+from ..estimation import estimation_design
+from ..values import parameter_values
 from .parts import STEP, expanded, inertia_unit
 
 #: The estimator's accumulated data in order: the symmetric 3 x 3 excitation Q (upper
@@ -30,7 +31,7 @@ _ESTIMATIONS = {}
 
 
 def estimation(d):
-    """:func:`controller.symbolic.estimation_design` of ``d``, derived once per design."""
+    """:func:`controller.estimation.estimation_design` of ``d``, derived once per design."""
     if id(d) not in _ESTIMATIONS:
         _ESTIMATIONS.clear()
         _ESTIMATIONS[id(d)] = (d, estimation_design(d))

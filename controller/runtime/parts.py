@@ -10,7 +10,7 @@ import sympy as sp
 from fmu_src.fmu_common import base_units
 
 from .. import codegen
-from ..symbolic import with_definitions
+from ..values import with_definitions
 
 #: The project's root: the generated files name a description inside it by relative path.
 _PROJECT = Path(__file__).resolve().parents[2]
