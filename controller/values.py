@@ -69,8 +69,8 @@ def defined(s):
 
 
 def positive(s):
-    """Positive dummies for the parameters with ``rule = "> 0"`` (and back): sympy then
-    integrates sqrt(L^2 + q^2) without case distinctions."""
-    to = {q.symbol: sp.Dummy(q.name, positive=True) for q in s.parameters.values()
-          if q.rule == "> 0"}
+    """Positive dummies for the parameters and gains with ``rule = "> 0"`` (and back):
+    sympy then integrates sqrt(L^2 + q^2) without case distinctions."""
+    to = {q.symbol: sp.Dummy(q.name, positive=True)
+          for table in (s.parameters, s.gains) for q in table.values() if q.rule == "> 0"}
     return to, {v: k for k, v in to.items()}

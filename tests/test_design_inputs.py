@@ -218,3 +218,32 @@ def test_the_tora_design_report(capsys):
     u_line = next(x for x in out.splitlines() if x.startswith("- u_ida"))
     assert "printed as derived" in u_line and "above the report's tidy limit" in u_line
     assert "Vd = `kp*q1**2/2" in out          # tidied: collected in the state
+
+
+@pytest.mark.parametrize("rule", ["> 0", None])
+def test_a_gain_taken_positive_decides_an_antiderivative(rule):
+    """The characteristic lambda_2/lambda_1 of the cart-pole after partial feedback
+    linearisation with Md11 = (1 - r^2)/((1 + r^2) l): with the gain r declared positive
+    (rule "> 0", as parameters are) sympy integrates it in closed form, logs of r -+
+    tan(q1/2), whose derivative is the integrand at 50 random points (central differences,
+    to 1e-6); with r of unknown sign no form integrates, and without a region to integrate
+    over numerically the designer refuses it, naming the rule."""
+    data = tomllib.loads(DERIVED.read_text())
+    data["design"]["gains"]["r"] = {"value": 0.4537, "unit": "1",
+                                    **({"rule": rule} if rule else {})}
+    data["design"].pop("region", None)
+    s = system.from_dict(data, "<characteristic>")
+    q1, r, l, m22 = s.q[0], s.gains["r"].symbol, sp.Symbol("l", real=True), sp.Rational(51, 50)
+    lam1 = (1 - r ** 2) / ((1 + r ** 2) * l) - sp.cos(q1) / l
+    lam2 = -1 + m22 * sp.cos(q1) / l
+    integrand = (lam2 / lam1).subs(l, sp.Rational(1, 2))
+    if rule is None:
+        with pytest.raises(symbolic.DesignFailure, match='rule = "> 0"'):
+            calculus.integral(integrand, q1, s, "the characteristic")
+        return
+    F = calculus.integral(integrand, q1, s, "the characteristic")
+    assert not F.has(sp.Integral) and not F.has(series.ChebyshevSeries)
+    f, g = (sp.lambdify(q1, e.subs(r, 0.4537), "math") for e in (F, integrand))
+    h = 1e-6
+    for x in np.random.default_rng(5).uniform(-0.8, 0.8, 50):
+        assert (f(x + h) - f(x - h)) / (2 * h) == pytest.approx(g(x), rel=1e-6)
