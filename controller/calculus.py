@@ -9,6 +9,21 @@ from .errors import DesignFailure
 from .values import parameter_values, positive, with_definitions
 
 
+#: ``simplified``'s results in this process, by expression and positive symbols.
+_SIMPLIFIED = {}
+
+
+def simplified(expr, s):
+    """``simplify(expr)`` with the parameters and gains of ``s`` that have ``rule = "> 0"``
+    taken positive (``sqrt(L^2) = L``), kept for the process: the designs of one description
+    at two sets of values (a target's start and its solution) simplify the same expressions."""
+    to, back = positive(s)
+    key = (expr, frozenset(to))
+    if key not in _SIMPLIFIED:
+        _SIMPLIFIED[key] = sp.simplify(expr.xreplace(to)).xreplace(back)
+    return _SIMPLIFIED[key]
+
+
 def grad(f, xs):
     return sp.Matrix([sp.diff(f, x) for x in xs])
 

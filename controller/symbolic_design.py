@@ -9,7 +9,7 @@ import numpy as np
 import sympy as sp
 
 from . import numerical
-from .calculus import grad, trig_polynomial_zero
+from .calculus import grad, simplified, trig_polynomial_zero
 from .errors import DesignFailure
 from .values import parameter_values, positive, values_note, with_definitions
 
@@ -246,11 +246,11 @@ class SymbolicDesign:
                                    * grad(self.Vd, s.q)))[0]
         if numerical.has_series(residual):
             return residual
-        to, back = positive(s)
+        to, _ = positive(s)
         if trig_polynomial_zero(with_definitions(residual, s).xreplace(to)):
             return sp.Integer(0)
         if self.varying:                  # sqrt(L^2) = L for the parameters with rule "> 0"
-            return sp.simplify(residual.xreplace(to)).xreplace(back)
+            return simplified(residual, s)
         return sp.simplify(residual)
 
 
@@ -262,7 +262,7 @@ def kinetic_residual_of(s, Minv, Mdinv, G_perp, J2):
                     + 2 * J2 * Mdinv * p_vec)
     if numerical.has_series(res[0]):
         return res[0]
-    to, back = positive(s)
+    to, _ = positive(s)
     if trig_polynomial_zero(with_definitions(res[0], s).xreplace(to)):
         return sp.Integer(0)
-    return sp.simplify(res[0].xreplace(to)).xreplace(back)
+    return simplified(res[0], s)

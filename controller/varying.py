@@ -9,10 +9,10 @@ from dataclasses import dataclass
 import sympy as sp
 
 from . import numerical
-from .calculus import grad, integral, is_zero, numerically_zero, vanishes
+from .calculus import grad, integral, is_zero, numerically_zero, simplified, vanishes
 from .errors import DesignFailure
 from .symbolic_design import SymbolicDesign, kinetic_residual_of
-from .values import defined, parameter_values, positive
+from .values import defined, parameter_values
 
 
 def varying_design(s):
@@ -98,12 +98,11 @@ def _varying_frame(s):
         raise DesignFailure(f"{path}: M is singular (det(M) = 0)")
     if sp.simplify(s.Md.det()) == 0:
         raise DesignFailure(f"{path}: Md is singular (det(Md) = 0)")
-    to, back = positive(s)
 
     def simp(expr):                  # sqrt(L^2) = L for the parameters with rule "> 0"
         if numerical.has_series(expr):
             return expr
-        return sp.simplify(expr.xreplace(to)).xreplace(back)
+        return simplified(expr, s)
 
     r = q.index(depends[0])
     G_perp = sp.Matrix([[s.G[1], -s.G[0]]])

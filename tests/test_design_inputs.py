@@ -247,3 +247,26 @@ def test_a_gain_taken_positive_decides_an_antiderivative(rule):
     h = 1e-6
     for x in np.random.default_rng(5).uniform(-0.8, 0.8, 50):
         assert (f(x + h) - f(x - h)) / (2 * h) == pytest.approx(g(x), rel=1e-6)
+
+
+def test_a_simplification_is_done_once_per_process(monkeypatch):
+    """``calculus.simplified`` at two descriptions that differ in a value only (a target's
+    start and its solution) simplifies once: the second call returns the first's result,
+    which takes the lengths with rule "> 0" positive (sqrt(l^2) = l) as sympy's simplify with
+    positive symbols does. Counted by wrapping sympy's simplify as calculus calls it."""
+    calls = []
+    real = sp.simplify
+    monkeypatch.setattr(calculus.sp, "simplify",
+                        lambda e, *a, **k: calls.append(e) or real(e, *a, **k))
+    data = tomllib.loads(DERIVED.read_text())
+    data["parameters"]["l"]["rule"] = "> 0"
+    first = system.from_dict(data, "<first>")
+    data["parameters"]["l"]["value"] *= 2
+    second = system.from_dict(data, "<second>")
+    l, q1 = first.parameters["l"].symbol, first.q[0]
+    expr = sp.sqrt(l ** 2) * sp.cos(q1) ** 2 + sp.sqrt(l ** 2) * sp.sin(q1) ** 2 + 7 * q1
+    assert calculus.simplified(expr, first) == 7 * q1 + l and len(calls) == 1
+    assert calculus.simplified(expr, second) == 7 * q1 + l and len(calls) == 1
+    data["parameters"]["l"].pop("rule")            # another positivity: simplified again
+    assert calculus.simplified(expr, system.from_dict(data, "<third>")) == \
+        7 * q1 + sp.sqrt(l ** 2) and len(calls) == 2
