@@ -178,7 +178,7 @@ def test_runs_ended_by_the_settling_event_keep_the_classes_of_the_full_horizon(n
     most converging runs (measured: 116 of the 118), at a median of 15.1 s."""
     import numpy as np
 
-    from cosim.studies import sweep
+    from cosim.studies import sweep_points
 
     s = scenarios.load("sim3")
     spec = certificate.settle_spec(s)
@@ -191,9 +191,10 @@ def test_runs_ended_by_the_settling_event_keep_the_classes_of_the_full_horizon(n
         (0.6995365924, 2228.426639), (-0.560424606, -2113.389738), (0.6278338816, 2194.48232))]
 
     def rows(settle):
-        return sweep.evaluate_batch([{"key": str(i), "run": "adaptive", "point": p,
-                                      "stop": 60.0, "step": s.step, "scenario": s,
-                                      "settle": settle} for i, p in enumerate(points)], blobs)
+        return sweep_points.evaluate_batch([{"key": str(i), "run": "adaptive", "point": p,
+                                             "stop": 60.0, "step": s.step, "scenario": s,
+                                             "settle": settle}
+                                            for i, p in enumerate(points)], blobs)
 
     full, early = rows(None), rows(spec)
     assert [r["class"] for r in full[-3:]] == ["diverged"] * 3

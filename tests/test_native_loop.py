@@ -188,11 +188,11 @@ def test_the_settling_event_ends_both_loops_at_the_same_point(native_fmus):
     the band of q1(0) = 0.2): both loops end with status "settled" at the same step, with the
     same message and records bit for bit; with levels of 0 J the event never fires and the
     run reaches its stop."""
-    from cosim.studies import certificate, sweep
+    from cosim.studies import certificate, sweep_points
 
     s = scenarios.load("sim3")
     spec = certificate.settle_spec(s)
-    event = sweep.settle_event(spec, {"plant.q1_0": 0.2}, 20.0, s.step)
+    event = sweep_points.settle_event(spec, {"plant.q1_0": 0.2}, 20.0, s.step)
     sim = CoSimulation.of(s.loop, s, "adaptive", native_fmus)
     res = {mode: dataclasses.replace(sim, step_loop=mode).run(
         20.0, s.step, stop_when=run_parts.models(s.loop).stop_when, settle_when=event)

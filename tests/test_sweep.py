@@ -9,7 +9,7 @@ import time
 import dask
 import pytest
 
-from cosim.studies import sweep
+from cosim.studies import sweep, sweep_points
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_a_failing_point_is_recorded_not_fatal(fmus):
     task = {"key": "x", "run": "adaptive", "point": {"plant.r2": -1.0}, "stop": 1.0,
             "step": 1e-3, "scenario": spec["base_scenario"]}
     blobs = {n: p.read_bytes() for n, p in fmus.items()}
-    row = sweep.evaluate(task, blobs)
+    row = sweep_points.evaluate(task, blobs)
     assert row["class"] == "error" and "r2" in row["error"]
 
 
@@ -101,11 +101,11 @@ def test_bad_spec_names_the_culprit(tmp_path):
 
 def test_classify_separates_steady_and_growing_swings():
     base = {"status": "ok", "fallen_at": None, "verdict": "bounded", "max_abs_q1": 0.3}
-    assert sweep.classify(dict(base, tail_growth=1.0)) == "bounded"     # sim2 standard
-    assert sweep.classify(dict(base, tail_growth=1.5)) == "diverged"
-    assert sweep.classify(dict(base, fallen_at=0.6, verdict="diverged")) == "fallen"
-    assert sweep.classify(dict(base, verdict="converged", tail_growth=0.1)) == "converged"
-    assert sweep.classify(dict(base, status="error")) == "error"
+    assert sweep_points.classify(dict(base, tail_growth=1.0)) == "bounded"     # sim2 standard
+    assert sweep_points.classify(dict(base, tail_growth=1.5)) == "diverged"
+    assert sweep_points.classify(dict(base, fallen_at=0.6, verdict="diverged")) == "fallen"
+    assert sweep_points.classify(dict(base, verdict="converged", tail_growth=0.1)) == "converged"
+    assert sweep_points.classify(dict(base, status="error")) == "error"
 
 
 def test_a_cut_last_line_does_not_swallow_the_next_row(tmp_path):
@@ -269,8 +269,8 @@ def test_a_batch_gives_each_tasks_own_row(fmus):
     base = {"run": "adaptive", "stop": 0.5, "step": 1e-3, "scenario": spec["base_scenario"]}
     tasks = [dict(base, key=str(i), point={"plant.r2": r2, "controller.K": 2.08e-5})
              for i, r2 in enumerate((0.0, 1e5, 0.02))]
-    rows = sweep.evaluate_batch(tasks, blobs)
-    alone = [sweep.evaluate(t, blobs) for t in tasks]
+    rows = sweep_points.evaluate_batch(tasks, blobs)
+    alone = [sweep_points.evaluate(t, blobs) for t in tasks]
     strip = lambda r: {k: v for k, v in r.items() if k != "seconds"}     # noqa: E731
     assert [strip(r) for r in rows] == [strip(r) for r in alone]
     assert [r["class"] for r in rows][1] == "error" and rows[0]["class"] != "error"

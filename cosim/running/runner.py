@@ -208,41 +208,14 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
     fmus = ensure_fmus(fmu_dir, fmi, loop=scenario.loop, log=stderr_log, runtime=runtime)
     target = Path(out_dir) / scenario.name
     theta = scenario.loop.true_theta(scenario, fmus)
-    equilibrium = run_parts.models(scenario.loop).target
-    first = ("time",) + tuple(name for _, name in scenario.loop.recorded())
-    results, written, mets, status, t0 = {}, {}, {}, "ok", time.perf_counter()
-    cosim_s = 0.0
+    t0 = time.perf_counter()
     figures = FigureWorker(fallback=_draw)
     units = signal_units(scenario.loop, fmus)
     try:
-        for run in scenario.runs:
-            bar = Progress(f"{scenario.name} {run}") if show_progress else None
-
-            def progress(k, n, bar=bar):
-                interrupt.check()
-                if bar is not None:
-                    bar(k, n)
-
-            t1 = time.perf_counter()
-            with DeferredInterrupt() as interrupt:
-                data, res = simulate(scenario, run, fmus, step, stop, order, progress)
-            cosim_s += time.perf_counter() - t1
-            results[run], written[run] = data, sample(data, stride)
-            bands = metrics_mod.coordinate_bands(data, equilibrium, units)
-            mets[run] = metrics_mod.compute(data, theta, status=res.status,
-                                            target=equilibrium, bands=bands)
-            if res.message:
-                mets[run]["message"] = res.message
-            if res.status == "error":
-                status = "error"
-        target.mkdir(parents=True, exist_ok=True)
-        text = figure_text(scenario)
-        figures.submit(text, written, target / f"{scenario.name}.png", theta, units=units)
-        if scenario.zoom:
-            figures.submit(text, written, target / f"{scenario.name}_zoom.png", theta,
-                           window=scenario.zoom, units=units)
-        for run, data in written.items():          # while the figures are drawn
-            write_csv(target / f"{run}.csv", data, first)
+        results, mets, status, cosim_s = _runs(scenario, fmus, step, stop, order,
+                                               show_progress, theta, units)
+        written = {run: sample(data, stride) for run, data in results.items()}
+        _write_outputs(scenario, target, written, theta, units, figures)
     finally:
         figures.wait()
     summary = {"scenario": scenario.name, "title": scenario.title, "thesis": scenario.thesis,
@@ -254,3 +227,46 @@ def run_scenario(scenario, out_dir="results", fmu_dir=DEFAULT_DIR, step=None, st
     write_json(target / "metrics.json", summary)
     return {"results": results, "metrics": mets, "dir": target, "status": status,
             "summary": summary}
+
+
+def _runs(scenario, fmus, step, stop, order, show_progress, theta, units):
+    """``(results, metrics, status, seconds)``: each run of ``scenario`` co-simulated (its
+    array at every step), its metrics, "error" if a run ended in error (else "ok"), and the
+    seconds spent co-simulating."""
+    equilibrium = run_parts.models(scenario.loop).target
+    results, mets, status, cosim_s = {}, {}, "ok", 0.0
+    for run in scenario.runs:
+        bar = Progress(f"{scenario.name} {run}") if show_progress else None
+
+        def progress(k, n, bar=bar):
+            interrupt.check()
+            if bar is not None:
+                bar(k, n)
+
+        t1 = time.perf_counter()
+        with DeferredInterrupt() as interrupt:
+            data, res = simulate(scenario, run, fmus, step, stop, order, progress)
+        cosim_s += time.perf_counter() - t1
+        results[run] = data
+        bands = metrics_mod.coordinate_bands(data, equilibrium, units)
+        mets[run] = metrics_mod.compute(data, theta, status=res.status,
+                                        target=equilibrium, bands=bands)
+        if res.message:
+            mets[run]["message"] = res.message
+        if res.status == "error":
+            status = "error"
+    return results, mets, status, cosim_s
+
+
+def _write_outputs(scenario, target, written, theta, units, figures):
+    """The figures submitted to ``figures`` and, while they are drawn, the CSVs of the
+    ``written`` rows, into ``target``."""
+    first = ("time",) + tuple(name for _, name in scenario.loop.recorded())
+    target.mkdir(parents=True, exist_ok=True)
+    text = figure_text(scenario)
+    figures.submit(text, written, target / f"{scenario.name}.png", theta, units=units)
+    if scenario.zoom:
+        figures.submit(text, written, target / f"{scenario.name}_zoom.png", theta,
+                       window=scenario.zoom, units=units)
+    for run, data in written.items():          # while the figures are drawn
+        write_csv(target / f"{run}.csv", data, first)

@@ -191,7 +191,7 @@ def frozen_interval(scenario, rate=SETTLE_RATE, fmus=None):
 
 
 def settle_spec(scenario, E=None, c=None):
-    """The settling event of :func:`roa`'s runs (:func:`cosim.studies.sweep.settle_event`):
+    """The settling event of :func:`roa`'s runs (:func:`cosim.studies.sweep_points.settle_event`):
     a run ends, classed converged, once (i) ``W < c*`` with the true theta (it cannot fall
     any more), (ii) ``Hd - Hd_min`` is below the lowest value it takes on the edge of the
     run's settling band ``|q1 - q1*| = BAND |q1(0) - q1*|`` (scaled from that edge at the

@@ -267,26 +267,37 @@ def claim_rule(scenario, known=None, quantities=None):
 
     reproduced = tuple(checked("reproduced", c) for c in claim["reproduced"])
     partly = tuple(checked("partly", c) for c in claim.get("partly", ()))
-    finding = claim.get("finding", "")
-    if isinstance(finding, str):
-        finding = dict.fromkeys(VERDICTS, template("finding", finding))
-    else:
-        need = {REPRODUCED, NOT} | ({PARTLY} if partly else set())
-        if need - set(finding):
-            raise ClaimError(f"{where}: [claim.finding] has no text for "
-                             f"{', '.join(sorted(need - set(finding)))}")
-        finding = {v: template(f"finding.{v}", t) for v, t in finding.items()}
+    finding = _finding(claim.get("finding", ""), bool(partly), where, template)
     why = template("why", claim.get("why", ""))
     note = template("note", claim.get("note", ""))
+    refs = _other_scenarios(reproduced + partly, [*finding.values(), why, note])
+    return Rule(source_name(scenario), reproduced, partly, finding, why,
+                frozenset(refs - {"", scenario.name}), note)
+
+
+def _finding(finding, partly, where, template):
+    """``{verdict: template parts}`` of the claim's ``finding``: one text for every verdict,
+    or a table that has a text for each verdict the claim can reach (``partly`` when it has
+    ``partly`` conditions)."""
+    if isinstance(finding, str):
+        return dict.fromkeys(VERDICTS, template("finding", finding))
+    need = {REPRODUCED, NOT} | ({PARTLY} if partly else set())
+    if need - set(finding):
+        raise ClaimError(f"{where}: [claim.finding] has no text for "
+                         f"{', '.join(sorted(need - set(finding)))}")
+    return {v: template(f"finding.{v}", t) for v, t in finding.items()}
+
+
+def _other_scenarios(conditions, templates):
+    """The scenarios whose metrics the ``conditions`` and the ``templates`` (their parts)
+    name ("" for the claim's own scenario)."""
     refs = set()
-    for cond in reproduced + partly:
+    for cond in conditions:
         refs |= {r.scenario for r in cond.refs() if r.kind == "metric"}
-    for parts in [*finding.values(), why, note]:
+    for parts in templates:
         refs |= {p[0].scenario for p in parts if not isinstance(p, str)
                  and p[0].kind == "metric"}
-    refs -= {"", scenario.name}
-    return Rule(source_name(scenario), reproduced, partly, finding, why, frozenset(refs),
-                note)
+    return refs
 
 
 # -- evaluation ---------------------------------------------------------------------------------

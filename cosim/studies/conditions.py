@@ -109,6 +109,53 @@ def _tokenize(text, fail):
     return tokens
 
 
+class _Parser:
+    """A condition's ``tokens`` (:func:`_tokenize`) read left to right into terms and
+    comparisons; ``fail(message)`` raises."""
+
+    def __init__(self, tokens, fail):
+        self.tokens, self.fail, self.pos = tokens, fail, 0
+
+    def peek(self):
+        """The next token, ``(None, None)`` at the end."""
+        return self.tokens[self.pos] if self.pos < len(self.tokens) else (None, None)
+
+    def take(self):
+        """The next token, consumed; fails at the end."""
+        if self.pos >= len(self.tokens):
+            self.fail("ends too early (expected TERM OP TERM, e.g. adaptive.settling_time < 10)")
+        self.pos += 1
+        return self.tokens[self.pos - 1]
+
+    def term(self):
+        """A number (times a term), a 'text', abs(term) or a reference RUN.METRIC."""
+        kind, value = self.take()
+        if kind == "number":
+            if self.peek() == ("punct", "*"):
+                self.take()
+                return Scale(float(value), self.term())
+            return Const(float(value))
+        if kind == "string":
+            return Const(value[1:-1])
+        if kind == "name" and value == "abs" and self.peek() == ("punct", "("):
+            self.take()
+            inner = self.term()
+            if self.take() != ("punct", ")"):
+                self.fail("abs( without its closing )")
+            return Abs(inner)
+        if kind == "name" and value not in ("or", "abs"):
+            return parse_ref(value)
+        self.fail(f"expected a number, a 'text', RUN.METRIC or abs(...), found {value!r}")
+
+    def comparison(self):
+        """TERM OP TERM."""
+        left = self.term()
+        kind, op = self.take()
+        if kind != "op":
+            self.fail(f"expected one of {' '.join(OPS)} after the first term, found {op!r}")
+        return Comparison(left, op, self.term())
+
+
 def parse_condition(text, fail=None):
     """Parse a condition (not checked against a scenario).
 
@@ -126,50 +173,12 @@ def parse_condition(text, fail=None):
     if fail is None:
         def fail(msg):
             raise ValueError(f"condition {text!r}: {msg}")
-    tokens = _tokenize(text, fail)
-    pos = 0
-
-    def peek():
-        return tokens[pos] if pos < len(tokens) else (None, None)
-
-    def take():
-        nonlocal pos
-        if pos >= len(tokens):
-            fail("ends too early (expected TERM OP TERM, e.g. adaptive.settling_time < 10)")
-        pos += 1
-        return tokens[pos - 1]
-
-    def term():
-        kind, value = take()
-        if kind == "number":
-            if peek() == ("punct", "*"):
-                take()
-                return Scale(float(value), term())
-            return Const(float(value))
-        if kind == "string":
-            return Const(value[1:-1])
-        if kind == "name" and value == "abs" and peek() == ("punct", "("):
-            take()
-            inner = term()
-            if take() != ("punct", ")"):
-                fail("abs( without its closing )")
-            return Abs(inner)
-        if kind == "name" and value not in ("or", "abs"):
-            return parse_ref(value)
-        fail(f"expected a number, a 'text', RUN.METRIC or abs(...), found {value!r}")
-
-    def comparison():
-        left = term()
-        kind, op = take()
-        if kind != "op":
-            fail(f"expected one of {' '.join(OPS)} after the first term, found {op!r}")
-        return Comparison(left, op, term())
-
-    alternatives = [comparison()]
-    while peek() == ("name", "or"):
-        take()
-        alternatives.append(comparison())
-    if pos != len(tokens):
-        fail(f"unexpected {tokens[pos][1]!r} after a complete comparison (join comparisons "
-             "with 'or'; list conditions that must all hold as separate strings)")
+    parser = _Parser(_tokenize(text, fail), fail)
+    alternatives = [parser.comparison()]
+    while parser.peek() == ("name", "or"):
+        parser.take()
+        alternatives.append(parser.comparison())
+    if parser.pos != len(parser.tokens):
+        fail(f"unexpected {parser.tokens[parser.pos][1]!r} after a complete comparison (join "
+             "comparisons with 'or'; list conditions that must all hold as separate strings)")
     return Condition(text, tuple(alternatives))

@@ -28,7 +28,6 @@ one eigenvalue exactly 0.
 
 Standard library, numpy, scipy and the generated modules only (no sympy).
 """
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -253,26 +252,40 @@ def simulate(loop, x0, stop, step=1e-3, xi0=0.0, hold=True, integrator="rk4", rt
     t = np.linspace(0.0, n * step, n + 1)
     s0 = np.array(list(x0) + [xi0], dtype=float)
     if hold:
-        y = np.empty((5, n + 1))
-        y[:, 0] = s0
-        x, xi = tuple(s0[:4]), s0[4]
-        for k in range(n):
-            u, _, yd = loop.control(x + (xi,))
-            rate = loop.integrand(x, yd)
-            if integrator == "rk4":
-                x = loop.plant.step(t[k], x, u + loop.d, step)
-            else:
-                sol = solve_ivp(lambda tt, z: loop.plant.rhs(tt, *z, u + loop.d),
-                                (t[k], t[k + 1]), x, method="DOP853", rtol=rtol, atol=atol)
-                x = tuple(sol.y[:, -1])
-            xi = xi + step * rate
-            y[:4, k + 1], y[4, k + 1] = x, xi
+        y = _held(loop, t, s0, step, integrator, rtol, atol)
     else:
         sol = solve_ivp(loop.rhs, (0.0, t[-1]), s0, method="DOP853", t_eval=t, rtol=rtol,
                         atol=atol)
         if not sol.success:
             raise RuntimeError(f"solve_ivp failed: {sol.message}")
         y = sol.y
+    return _record(loop, t, y)
+
+
+def _held(loop, t, s0, step, integrator, rtol, atol):
+    """``(5, len(t))`` array of ``(q1, q2, p1, p2, xi)`` at the times ``t`` of the
+    sampled-data loop from ``s0``: ``u`` and ``xi``'s integrand held over each ``step``
+    (:func:`simulate`)."""
+    y = np.empty((5, len(t)))
+    y[:, 0] = s0
+    x, xi = tuple(s0[:4]), s0[4]
+    for k in range(len(t) - 1):
+        u, _, yd = loop.control(x + (xi,))
+        rate = loop.integrand(x, yd)
+        if integrator == "rk4":
+            x = loop.plant.step(t[k], x, u + loop.d, step)
+        else:
+            sol = solve_ivp(lambda tt, z: loop.plant.rhs(tt, *z, u + loop.d),
+                            (t[k], t[k + 1]), x, method="DOP853", rtol=rtol, atol=atol)
+            x = tuple(sol.y[:, -1])
+        xi = xi + step * rate
+        y[:4, k + 1], y[4, k + 1] = x, xi
+    return y
+
+
+def _record(loop, t, y):
+    """The structured record of :func:`simulate` from the states ``y`` at the times ``t``,
+    with the controller's output ``u`` at each."""
     out = np.zeros(len(t), dtype=[(k, float) for k in
                                   ("time", "q1", "q2", "p1", "p2", "xi", NAME_U, NAME_THETA_HAT)])
     out["time"] = t

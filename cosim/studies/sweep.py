@@ -13,7 +13,8 @@ vary, as ``plant.NAME``, ``controller.NAME`` or ``uncertainty.D11``::
     "controller.K" = { values = [2.08e-5, 2.08e-3] }
     # [monte-carlo]  "plant.r2" = { low = 0.0, high = 0.02 }
 
-Every point is a co-simulation through the FMUs (the FMU files are sent to the workers),
+Every point is a co-simulation through the FMUs (the FMU files are sent to the workers, which
+run each point with :mod:`cosim.studies.sweep_points`),
 classified ``converged``, ``bounded``, ``diverged`` or ``fallen`` (|q1| > pi/2, which ends the
 run early). Results are appended to ``points.jsonl`` as they arrive, so a rerun skips what is
 done; a failing point is recorded with its error. The standard law does not use K or
@@ -24,31 +25,24 @@ import hashlib
 import itertools
 import json
 import logging
-import math
 import os
 import re
 import sys
-import tempfile
 import time
 import tomllib
-from dataclasses import fields as dataclass_fields
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from cosim import scenarios, systems
-from cosim.core import metrics
 from cosim.core.results import _atomic_write, write_json
 from cosim.fmus.build import default_dir, default_fmus, ensure_fmus
 from cosim.running import parts as run_parts
-from cosim.running.runner import Progress, children_ignore_sigint, simulate
+from cosim.running.runner import Progress, children_ignore_sigint
 from cosim.studies import sweep_maps
+from cosim.studies.sweep_points import CLASSES, evaluate_batch
 
 SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
-CLASSES = ("converged", "bounded", "diverged", "fallen", "error")
-#: A run whose last-10 % swing exceeds its mid-run swing by this factor is diverging.
-GROWTH = 1.2
 
 
 class SweepError(ValueError):
@@ -115,17 +109,6 @@ def axis_label(loop, key, fmus):
     return f"{name} [{unit}]" if unit else name
 
 
-def _apply(scenario, overrides):
-    """A copy of ``scenario`` with ``{"plant.r2": v, "uncertainty.D11": v, ...}`` applied
-    (names are checked when the closed loop takes the scenario's parameters)."""
-    tables = {comp: dict(values) for comp, values in scenario.parameters.items()}
-    uncertainty = dict(scenario.uncertainty)
-    for key, value in overrides.items():
-        table, _, name = key.partition(".")
-        (uncertainty if table == "uncertainty" else tables.setdefault(table, {}))[name] = value
-    return replace(scenario, parameters=tables, uncertainty=uncertainty)
-
-
 def _axis_values(key, axis):
     if "values" in axis:
         return [float(v) for v in axis["values"]]
@@ -153,116 +136,12 @@ def points(spec):
 def task_key(run, point, stop, step, loop=None, settle=None):
     """Identity of one simulation; a run ignores the parameters its closed loop declares
     unused for it (the standard IDA-PBC run does not use K or theta_hat(0)); ``settle``
-    (:func:`evaluate`'s settling event), when given, is part of it."""
+    (:func:`~cosim.studies.sweep_points.evaluate`'s settling event), when given, is part of it."""
     unused = (loop or systems.get()).unused.get(run, ())
     relevant = {k: v for k, v in sorted(point.items()) if k not in unused}
     text = json.dumps([run, relevant, stop, step] + ([settle] if settle else []),
                       sort_keys=True)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
-
-
-# -- worker side ---------------------------------------------------------------------------
-_WORKER_FMUS = {}
-
-
-def _worker_fmus(blobs):
-    """Write the FMU bytes once per worker process; returns ``{name: path}``."""
-    digest = hashlib.sha1(b"".join(blobs[n] for n in sorted(blobs))).hexdigest()[:12]
-    if digest not in _WORKER_FMUS:
-        root = Path(tempfile.gettempdir()) / f"idapbc-fmu-{os.getpid()}-{digest}"
-        root.mkdir(parents=True, exist_ok=True)
-        paths = {}
-        for name, data in blobs.items():
-            p = root / f"{name}.fmu"
-            if not p.exists():
-                tmp = p.with_suffix(".tmp")
-                tmp.write_bytes(data)
-                tmp.replace(p)
-            paths[name] = p
-        _WORKER_FMUS[digest] = paths
-    return _WORKER_FMUS[digest]
-
-
-def classify(m):
-    """converged / bounded / diverged / fallen from the run's metrics.
-
-    fallen: |q1| > pi/2 (the run ended there); converged: the metrics' verdict, or a run
-    ended by its settling event (``status = "settled"``, :func:`settle_event`); diverged:
-    non-finite or a swing still growing at the end (``tail_growth > GROWTH``); else bounded.
-    """
-    if m.get("status") == "error":
-        return "error"
-    if m.get("status") == "settled":
-        return "converged"
-    if m.get("fallen_at") is not None:
-        return "fallen"
-    if m["verdict"] == "converged":
-        return "converged"
-    growth = m.get("tail_growth")
-    if not math.isfinite(m["max_abs_q1"]) or (growth is not None and growth > GROWTH):
-        return "diverged"               # the swing still grows at the end of the run
-    return "bounded"
-
-
-def settle_event(settle, point, stop, step):
-    """The :class:`~cosim.core.master.Settle` of a point of a run of ``stop`` [s] at ``step``
-    [s], or None.
-
-    ``settle``: ``{"component", "hd", "theta_hat", "hd_min", "theta", "K", "w_level",
-    "theta_low", "theta_high", "q1_key", "q1_eq", "s_ref", "b_ref"}``. The state-part level
-    is ``s_ref (b / b_ref)^2``, ``b`` the settling band of the point's start (``metrics.BAND
-    |q1(0) - q1*|``, 1e-4 rad at ``q1(0) = q1*``) and ``s_ref`` the lowest ``Hd - Hd_min`` at
-    ``|q1 - q1*| = b_ref``:
-    for ``b <= b_ref`` and a well whose ``(Hd - Hd_min) / dq1^2`` falls with ``dq1`` (the
-    IWIP's ``-a (1 - cos q1)``) it is below the lowest ``Hd - Hd_min`` on the band's edge.
-    The event may end the run only before the last ``metrics.TAIL`` of it (the window of its
-    ultimate bound, which then lies wholly after the event).
-    """
-    if not settle:
-        return None
-    from cosim.core.master import Settle
-
-    q10 = point.get(settle["q1_key"], settle["q1_eq"]) - settle["q1_eq"]
-    b = metrics.BAND * abs(q10) if q10 != 0 else 1e-4
-    fields = {f.name: settle[f.name] for f in dataclass_fields(Settle)
-              if f.name not in ("s_level", "until")}
-    n = int(round(stop / step))
-    return Settle(**fields, s_level=settle["s_ref"] * (b / settle["b_ref"]) ** 2,
-                  until=int((1.0 - metrics.TAIL) * n) * step)
-
-
-def evaluate(task, blobs):
-    """Run one point on a worker; never raises (errors are recorded). ``task["settle"]``
-    (optional): the settling event of :func:`settle_event`, which ends a run early."""
-
-    t0 = time.perf_counter()
-    row = {"key": task["key"], "run": task["run"], **task["point"]}
-    try:
-        s = _apply(task["scenario"], task["point"])
-        s = replace(s, stop=task["stop"], step=task["step"])
-        fmus = _worker_fmus(blobs)
-        data, res = simulate(s, task["run"], fmus,
-                             settle_when=settle_event(task.get("settle"), task["point"],
-                                                      s.stop, s.step))
-        m = metrics.compute(data, s.loop.true_theta(s, fmus), res.status,
-                            run_parts.models(s.loop).target)
-        row.update({k: m[k] for k in ("settling_time", "overshoot", "peak_u", "iae_q1",
-                                      "final_theta_hat", "ultimate_bound_q1", "final_q2",
-                                      "fallen_at", "tail_growth")})
-        row["class"] = classify(m)
-        row["error"] = res.message if res.status == "error" else ""
-        if res.status == "settled":
-            row["settled_at"] = float(data["time"][-1])
-    except Exception as err:            # a failing point is data, not the end of the sweep
-        row.update({"class": "error", "error": f"{type(err).__name__}: {err}"})
-    row["seconds"] = time.perf_counter() - t0
-    return row
-
-
-def evaluate_batch(tasks, blobs):
-    """:func:`evaluate` of each task, one after the other in this worker (whose native FMUs
-    stay instantiated from run to run); the rows in order."""
-    return [evaluate(task, blobs) for task in tasks]
 
 
 #: Simulations per dask task at most: enough to make the scheduler's per-task cost
@@ -375,7 +254,8 @@ def run_sweep(spec_name, out_dir=None, scheduler=None, workers=None, fmu_dir=Non
     Hooks (for embedding and tests): ``client``, an existing ``dask.distributed.Client`` to
     use instead of starting one (``scheduler`` and ``workers`` are then ignored; the client is
     left open); ``on_row(row)``, called in the driver after each row is written to the log;
-    ``settle``, the settling event of every adaptive run (:func:`settle_event`).
+    ``settle``, the settling event of every adaptive run
+    (:func:`~cosim.studies.sweep_points.settle_event`).
     """
     stream = stream or sys.stderr
     fmu_dir = default_dir(2, runtime) if fmu_dir is None else fmu_dir

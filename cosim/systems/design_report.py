@@ -148,12 +148,27 @@ def report(d, latex=False, overrides=None):
     """The design ``d`` (a :class:`controller.symbolic.SymbolicDesign`) as markdown: the
     model, the solved matching equation, the law, the regressors, the numbers and checks."""
     s = d.system
-    state = set(s.q) | set(s.p) | {s.t}
     v = d.values(overrides)
-
     named, series_lines = series_names(d)
+    f, n = _printers(d, latex, named, v)
+    checks = d.check(overrides)
+    lines = (_header_lines(s, overrides) + _model_lines(s, f) + _matching_lines(d, f, n, latex)
+             + _law_lines(d, f, n) + _regressor_lines(d, f, n, overrides)
+             + _number_lines(d, v) + _check_lines(d, checks))
+    if named:
+        lines += _numerical_lines(d, series_lines)
+    if s.target is not None:
+        lines += _target_lines(d, checks["closed_loop_eigenvalues"], overrides)
+    return "\n".join(lines)
 
-    def f(expr):                        # tidied where that is cheap, else marked as derived
+
+def _printers(d, latex, named, values):
+    """``(f, n)``: an expression as text, tidied where that is cheap (else marked as
+    derived), and the same at the description's ``values``; the numerical parts printed by
+    their ``named`` series."""
+    state = set(d.system.q) | set(d.system.p) | {d.system.t}
+
+    def f(expr):
         untidied = []
         expr = expr.xreplace(named) if named else expr
         text = _fmt(_tidy(expr, state, untidied), latex)
@@ -161,10 +176,13 @@ def report(d, latex=False, overrides=None):
                        f"report's tidy limit of {TIDY_LIMIT})" if untidied else "")
 
     def n(expr):
-        return f(_numeric(expr.xreplace(named) if named else expr, v))
+        return f(_numeric(expr.xreplace(named) if named else expr, values))
 
-    checks = d.check(overrides)
-    of_r = f"({s.q[d.r]})" if d.varying else ""        # lambda(q_r) for M(q)
+    return f, n
+
+
+def _header_lines(s, overrides):
+    """The title, the source and the values set instead of the description's."""
     lines = [f"# IDA-PBC design: {s.title or s.name} (`{s.name}`)", ""]
     if s.source:
         lines += [f"Source: {s.source}. Description: `{s.path}`.", ""]
@@ -172,84 +190,111 @@ def report(d, latex=False, overrides=None):
         lines += ["Set instead of the description's values (every number below, \"at the "
                   "description's values\" included, is at these): "
                   + ", ".join(f"{k} = {float(x):g}" for k, x in overrides.items()) + ".", ""]
-    lines += ["## Model", "",
-              f"- coordinates q = {f(sp.Matrix(s.q).T)}, p = M qdot = {f(sp.Matrix(s.p).T)}; "
-              f"target q* = {list(s.equilibrium)}",
-              f"- M = {f(s.M)}, V = {f(s.V)}, G = {f(s.G)}, R = {f(s.R)}",
-              f"- disturbance in the input channel: {f(s.disturbance)}; potential "
-              f"perturbation dV = {f(s.dV)}", "",
-              "## Matching (2.22)", "",
-              _kinetic_line(d, f, latex) if d.varying else
-              "- Kinetic equation (2.22a): holds trivially, M and Md are constant and J2 = 0.",
-              f"- Potential equation (2.22b): lambda{of_r} . grad Vd = s(q) with "
-              f"G_perp = {f(d.G_perp)}, lambda = (G_perp Md M^-1)^T = {f(d.lam.T)}, "
-              f"s = G_perp grad V = {f((d.G_perp * sp.Matrix([sp.diff(s.V, x) for x in s.q]))[0])}.",
-              *(_characteristics_lines(d, f, n) if d.varying else [
-                  f"- Solved along the characteristics q = q0 + lambda tau: free coordinate(s) "
-                  f"z = {f(sp.Matrix(d.z).T)}, Phi(z) = {f(s.Phi)} (the description's choice), "
-                  "so", f"  Vd = {f(d.Vd)}, at the description's values {n(d.Vd)}."]),
-              "- The residual G_perp (grad V - Md M^-1 grad Vd) "
-              + ("simplifies to 0." if "potential matching residual" not in d.numerical else
-                 f"is {d.numerical['potential matching residual']:.3g} relative to its terms "
-                 "at random states of the region."), "",
-              "## Control law", "",
-              f"- Md = {f(s.Md)}, Kv = {f(s.Kv)}",
-              f"- Hd = p^T Md^-1 p / 2 + Vd; yd = G^T Md^-1 p = {f(d.yd.T)}, at the "
-              f"description's values {n(d.yd.T)}",
-              (f"- u_ida = (G^T G)^-1 G^T (grad_q H - Md M^-1 grad_q Hd + J2 Md^-1 p) - Kv yd"
-               if d.varying else
-               "- u_ida = (G^T G)^-1 G^T (grad V - Md M^-1 grad Vd) - Kv yd")
-              + f" = {f(d.u_ida.T)}",
-              f"- at the description's values: u_ida = {n(d.u_ida.T)}", "",
-              "## Adaptive regressors (3.27): u = u_ida - Phi theta_hat, "
-              "theta_hat' = K Phi^T yd", ""]
-    if d.regressors:
-        lines += ["| phi | case | theta | Phi | Phi at the description's values |",
-                  "| --- | --- | --- | --- | --- |"]
-        for code, r in d.regressors.items():
-            extra = (f"; dM = theta v v^T, v = {f(r.direction.T)} = {n(r.direction.T)}"
-                     if r.direction is not None else "")
-            lines.append(f"| {code} | {r.kind}{extra} | {r.theta} | {f(r.Phi.T)} | "
-                         f"{n(r.Phi.T)} |")
-        lines += ["", "Each case's unmatched part (3.25) [0 I_r](phi1 - phi2) simplifies to 0."]
-        for code, r in d.regressors.items():
-            if r.direction is not None:
-                star = inertia_stall(d, r, overrides)
-                lines += ["", f"Case {code}: the estimate stalls at theta* = -1/(v^T M v) = "
-                          f"{star:.6g}, where the estimated inverse inertia M^-1 + theta v "
-                          "v^T is singular (det = det(M^-1) (1 + theta v^T M v)); there the "
-                          "adaptive torque vanishes at every (q1*, q2, p = 0), so the "
-                          "estimate should be kept away from it (theta_min, theta_max of the "
-                          "controller FMU)."]
-    else:
-        lines.append("No uncertainty cases in the description.")
-    lines += ["", "## Numbers at the description's values", "",
-              "| quantity | value |", "| --- | --- |"]
+    return lines
+
+
+def _model_lines(s, f):
+    """The coordinates, M, V, G, R and the perturbations of the description ``s``."""
+    return ["## Model", "",
+            f"- coordinates q = {f(sp.Matrix(s.q).T)}, p = M qdot = {f(sp.Matrix(s.p).T)}; "
+            f"target q* = {list(s.equilibrium)}",
+            f"- M = {f(s.M)}, V = {f(s.V)}, G = {f(s.G)}, R = {f(s.R)}",
+            f"- disturbance in the input channel: {f(s.disturbance)}; potential "
+            f"perturbation dV = {f(s.dV)}", ""]
+
+
+def _matching_lines(d, f, n, latex):
+    """The matching equations (2.22): kinetic, potential, their solution and residual."""
+    s = d.system
+    of_r = f"({s.q[d.r]})" if d.varying else ""        # lambda(q_r) for M(q)
+    return ["## Matching (2.22)", "",
+            _kinetic_line(d, f, latex) if d.varying else
+            "- Kinetic equation (2.22a): holds trivially, M and Md are constant and J2 = 0.",
+            f"- Potential equation (2.22b): lambda{of_r} . grad Vd = s(q) with "
+            f"G_perp = {f(d.G_perp)}, lambda = (G_perp Md M^-1)^T = {f(d.lam.T)}, "
+            f"s = G_perp grad V = {f((d.G_perp * sp.Matrix([sp.diff(s.V, x) for x in s.q]))[0])}.",
+            *(_characteristics_lines(d, f, n) if d.varying else [
+                f"- Solved along the characteristics q = q0 + lambda tau: free coordinate(s) "
+                f"z = {f(sp.Matrix(d.z).T)}, Phi(z) = {f(s.Phi)} (the description's choice), "
+                "so", f"  Vd = {f(d.Vd)}, at the description's values {n(d.Vd)}."]),
+            "- The residual G_perp (grad V - Md M^-1 grad Vd) "
+            + ("simplifies to 0." if "potential matching residual" not in d.numerical else
+               f"is {d.numerical['potential matching residual']:.3g} relative to its terms "
+               "at random states of the region."), ""]
+
+
+def _law_lines(d, f, n):
+    """The control law: Md, Kv, Hd, yd and u_ida."""
+    s = d.system
+    return ["## Control law", "",
+            f"- Md = {f(s.Md)}, Kv = {f(s.Kv)}",
+            f"- Hd = p^T Md^-1 p / 2 + Vd; yd = G^T Md^-1 p = {f(d.yd.T)}, at the "
+            f"description's values {n(d.yd.T)}",
+            (f"- u_ida = (G^T G)^-1 G^T (grad_q H - Md M^-1 grad_q Hd + J2 Md^-1 p) - Kv yd"
+             if d.varying else
+             "- u_ida = (G^T G)^-1 G^T (grad V - Md M^-1 grad Vd) - Kv yd")
+            + f" = {f(d.u_ida.T)}",
+            f"- at the description's values: u_ida = {n(d.u_ida.T)}", ""]
+
+
+def _regressor_lines(d, f, n, overrides):
+    """The adaptive regressors (3.27): each case's Phi and, for an inertia case, where the
+    estimate stalls."""
+    lines = ["## Adaptive regressors (3.27): u = u_ida - Phi theta_hat, "
+             "theta_hat' = K Phi^T yd", ""]
+    if not d.regressors:
+        return lines + ["No uncertainty cases in the description."]
+    lines += ["| phi | case | theta | Phi | Phi at the description's values |",
+              "| --- | --- | --- | --- | --- |"]
+    for code, r in d.regressors.items():
+        extra = (f"; dM = theta v v^T, v = {f(r.direction.T)} = {n(r.direction.T)}"
+                 if r.direction is not None else "")
+        lines.append(f"| {code} | {r.kind}{extra} | {r.theta} | {f(r.Phi.T)} | "
+                     f"{n(r.Phi.T)} |")
+    lines += ["", "Each case's unmatched part (3.25) [0 I_r](phi1 - phi2) simplifies to 0."]
+    for code, r in d.regressors.items():
+        if r.direction is not None:
+            star = inertia_stall(d, r, overrides)
+            lines += ["", f"Case {code}: the estimate stalls at theta* = -1/(v^T M v) = "
+                      f"{star:.6g}, where the estimated inverse inertia M^-1 + theta v "
+                      "v^T is singular (det = det(M^-1) (1 + theta v^T M v)); there the "
+                      "adaptive torque vanishes at every (q1*, q2, p = 0), so the "
+                      "estimate should be kept away from it (theta_min, theta_max of the "
+                      "controller FMU)."]
+    return lines
+
+
+def _number_lines(d, v):
+    """The derived numbers, Md and lambda at the description's values ``v`` (at q* for M(q))."""
+    s = d.system
+    lines = ["", "## Numbers at the description's values", "",
+             "| quantity | value |", "| --- | --- |"]
     for sym in list(s.derived) + list(s.design_derived):
         lines.append(f"| {sym} | {v[sym]:.10g} |")
     at = dict(zip(s.q, s.equilibrium)) if d.varying else {}      # M(q): the numbers at q*
     Md = d.numeric(s.Md.subs(at), v)
     star = " at q*" if d.varying else ""
-    lines += [f"| Md{star} | {np.array2string(Md, precision=6)} |".replace("\n", " "),
-              f"| lambda{star} | {tuning.numbers(d.numeric(d.lam.subs(at), v).ravel())} |", "",
-              "## Checks", "",
-              f"- Md > 0: eigenvalues {tuning.numbers(checks['Md_eigenvalues'])}{star}: holds"
-              + (f"; over the region {checks['region']} (grid of 201 points per coordinate) "
-                 f"its smallest eigenvalue is {checks['Md_region_min_eigenvalue']:.6g}; M(q) > 0 "
-                 f"and lambda_{d.r + 1} keeps its sign there (z is defined)."
-                 if d.varying else "."),
-              "- argmin Vd = q*: grad Vd(q*) = "
-              f"{tuning.numbers(checks['grad_Vd_at_equilibrium'])}, "
-              f"Hessian eigenvalues {tuning.numbers(checks['Vd_hessian_eigenvalues'])}: a strict "
-              "minimum.",
-              f"- Kv > 0: eigenvalues {tuning.numbers(checks['Kv_eigenvalues'])}: holds.",
-              f"- Closed loop u = u_ida linearised at (q*, 0): eigenvalues "
-              f"{tuning.numbers(checks['closed_loop_eigenvalues'])}.", ""]
-    if named:
-        lines += _numerical_lines(d, series_lines)
-    if s.target is not None:
-        lines += _target_lines(d, checks["closed_loop_eigenvalues"], overrides)
-    return "\n".join(lines)
+    return lines + [
+        f"| Md{star} | {np.array2string(Md, precision=6)} |".replace("\n", " "),
+        f"| lambda{star} | {tuning.numbers(d.numeric(d.lam.subs(at), v).ravel())} |", ""]
+
+
+def _check_lines(d, checks):
+    """The design's checks: Md > 0, argmin Vd = q*, Kv > 0, the linearised closed loop."""
+    star = " at q*" if d.varying else ""
+    return ["## Checks", "",
+            f"- Md > 0: eigenvalues {tuning.numbers(checks['Md_eigenvalues'])}{star}: holds"
+            + (f"; over the region {checks['region']} (grid of 201 points per coordinate) "
+               f"its smallest eigenvalue is {checks['Md_region_min_eigenvalue']:.6g}; M(q) > 0 "
+               f"and lambda_{d.r + 1} keeps its sign there (z is defined)."
+               if d.varying else "."),
+            "- argmin Vd = q*: grad Vd(q*) = "
+            f"{tuning.numbers(checks['grad_Vd_at_equilibrium'])}, "
+            f"Hessian eigenvalues {tuning.numbers(checks['Vd_hessian_eigenvalues'])}: a strict "
+            "minimum.",
+            f"- Kv > 0: eigenvalues {tuning.numbers(checks['Kv_eigenvalues'])}: holds.",
+            f"- Closed loop u = u_ida linearised at (q*, 0): eigenvalues "
+            f"{tuning.numbers(checks['closed_loop_eigenvalues'])}.", ""]
 
 
 def _numerical_lines(d, series_lines):
