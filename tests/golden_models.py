@@ -7,7 +7,7 @@ the others: input-level and stage-time-level subexpressions shared by several li
 entering two rows with opposite signs, a constant, a rate, the state as one sequence
 argument, a single state, a class without parameters, a one-element output list and the
 printers' special cases (x**2, pi, e, sqrt(2), rationals, floats, Abs, Max). The tests hold
-the generated text to tests/golden/ (test_codegen, test_ccodegen) and check what it computes;
+the generated text to tests/golden/ (test_codegen_source, test_ccodegen) and check what it computes;
 after an intended change of the generators, refresh the files with::
 
     python -m tests.golden_models

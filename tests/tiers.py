@@ -17,7 +17,8 @@ module missing from :data:`TIERS` fails the collection.
 
 TIERS = {
     "unit": ("test_adaptive", "test_ball_and_beam", "test_cart_pole", "test_cart_pole_pfl",
-             "test_cart_pole_physical", "test_ccodegen", "test_codegen", "test_contract",
+             "test_cart_pole_physical", "test_ccodegen", "test_codegen", "test_codegen_source",
+             "test_contract",
              "test_controller_package", "test_design", "test_docs_match_code", "test_floors",
              "test_hand_plant", "test_integral_action", "test_kinetic_reduction",
              "test_layers", "test_metrics", "test_mutation", "test_numerical_designs", "test_plant_model",
@@ -50,7 +51,8 @@ MODULE_MARKERS = {
                "test_native_loop", "test_numerical_closed_loop", "test_numerical_designs",
                "test_runtime", "test_windows_binaries"),
     "design": ("test_ball_and_beam", "test_cart_pole", "test_cart_pole_pfl",
-               "test_cart_pole_physical", "test_codegen", "test_controller_package",
+               "test_cart_pole_physical", "test_codegen", "test_codegen_source",
+               "test_controller_package",
                "test_design", "test_design_cache", "test_design_inputs", "test_generated",
                "test_family_worked_example", "test_kinetic_reduction", "test_mq_worked_example",
                "test_numerical_closed_loop", "test_numerical_designs", "test_plant_model",
