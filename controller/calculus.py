@@ -2,6 +2,8 @@
 (exact for trigonometric polynomials, else ``simplify``, or to a tolerance for numerical
 parts) and antiderivatives in closed form, checked by differentiation, else as Chebyshev
 series (:mod:`controller.numerical`). Design time only (sympy)."""
+import math
+
 import sympy as sp
 
 from . import numerical
@@ -36,6 +38,8 @@ def is_zero(expr):
     decided = trig_polynomial_zero(expr)
     if decided is not None:
         return decided
+    if abstracted_zero(expr):
+        return True
     return sp.simplify(sp.expand(expr)) == 0
 
 
@@ -65,6 +69,55 @@ def trig_polynomial_zero(expr):
         num = sp.rem(num, S[x] ** 2 + C[x] ** 2 - 1, S[x]) if num.has(S[x]) else num
         num = sp.expand(num)
     return num == 0
+
+
+def _rational_multiples(atoms):
+    """``{symbol: d}``: the least common denominator ``d`` of the rational ``k`` in the
+    arguments ``k x`` of ``atoms``; None if an argument is not of that form."""
+    out = {}
+    for atom in atoms:
+        arg = atom.args[0]
+        if len(arg.free_symbols) != 1:
+            return None
+        x = next(iter(arg.free_symbols))
+        k = sp.cancel(arg / x)
+        if not k.is_Rational:
+            return None
+        out[x] = math.lcm(out.get(x, 1), int(k.q))
+    return out
+
+
+def abstracted_zero(expr):
+    """True when ``expr`` is identically 0 by :func:`trig_polynomial_zero` once its other
+    functions are abstracted, else None (not decided): ``tan`` is written ``sin/cos``, a
+    coordinate in half (or other rational) angles ``x = d w`` and the angles expanded, each
+    ``exp(k x)`` as a power of ``exp(x/d)``, and every other function (``log``, ...) and
+    non-integer power as a symbol of its own. Zero with those symbols free is zero for their
+    true values; nonzero decides nothing (they are not independent). ``simplify`` of the
+    matching residual of a characteristic in logs of ``r -+ tan(q1/2)`` takes seconds."""
+    expr = sp.sympify(expr)
+    angles = _rational_multiples(expr.atoms(sp.sin, sp.cos, sp.tan))
+    if angles is None:
+        return None
+    body = expr.xreplace({t: sp.sin(t.args[0]) / sp.cos(t.args[0]) for t in expr.atoms(sp.tan)})
+    body = sp.expand_trig(body.xreplace({x: d * sp.Dummy(f"w_{x}", real=True)
+                                         for x, d in angles.items() if d != 1}))
+    exps = [a for a in body.atoms(sp.exp) if len(a.args[0].free_symbols) == 1]
+    scales = _rational_multiples(exps) or {}
+    base = {x: sp.Dummy(f"E_{x}", positive=True) for x in scales}
+    powers = {}
+    for a in exps:
+        x = next(iter(a.args[0].free_symbols))
+        if x in base:
+            powers[a] = base[x] ** int(sp.cancel(a.args[0] / x) * scales[x])
+    body = body.xreplace(powers)
+    others = sorted((f for f in body.atoms(sp.Function) if not isinstance(f, (sp.sin, sp.cos))),
+                    key=sp.default_sort_key)
+    body = body.xreplace({f: sp.Dummy(f"F{i}") for i, f in enumerate(others)})
+    roots = sorted((p for p in body.atoms(sp.Pow) if not p.exp.is_Integer),
+                   key=sp.default_sort_key)
+    body = body.xreplace({p: sp.Dummy(f"P{i}") for i, p in enumerate(roots)})
+    return True if trig_polynomial_zero(body) else None
 
 
 def vanishes(expr, s):

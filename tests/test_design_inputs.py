@@ -22,7 +22,7 @@ from scipy.integrate import quad
 from controller import calculus, series, symbolic, system, values
 from cosim import cli
 from cosim.fmus.build import build_fmus
-from cosim.systems import descriptions, generated
+from cosim.systems import descriptions, design_report, generated
 from fmu_src.fmu_units import UNITS, base_units
 from tests import hand_mq
 
@@ -129,11 +129,14 @@ def test_the_vocabulary_is_the_si_units_a_mechanical_description_needs():
     assert set(UNITS) == {"kg", "m", "s", "rad", "N", "J", "W"}
 
 
-def test_an_integrand_sympy_integrates_only_expanded_is_integrated_in_closed_form():
+def test_an_antiderivative_complex_at_the_equilibrium_is_made_real():
     """-3 (k cos q1 + 2 m)/(b k cos^2 q1), the characteristic of a cart-pole after partial
     feedback linearisation: simplified first, sympy integrates it through tan(q1/2) to an
-    antiderivative whose derivative check fails; the designer finds one whose derivative is
-    the integrand at 50 random points (central differences, to 1e-6)."""
+    antiderivative with log(tan(q1/2) - 1), complex at q1* = 0. Its derivative is the
+    integrand, which ``simplify`` does not show and the abstracted zero test does (logs as
+    symbols, q1 = 2 w); the designer's antiderivative is real on the region (the log's
+    argument negated) and its derivative is the integrand at 50 random points (central
+    differences, to 1e-6)."""
     data = tomllib.loads(DERIVED.read_text())
     data["parameters"].update({n: {"value": x, "unit": "1", "rule": "> 0"}
                                for n, x in (("k", 1.3), ("m", 0.4), ("bb", 2.0))})
@@ -143,10 +146,13 @@ def test_an_integrand_sympy_integrates_only_expanded_is_integrated_in_closed_for
     integrand = -3 * (k * sp.cos(q1) + 2 * m) / (bb * k * sp.cos(q1) ** 2)
     to, _ = values.positive(s)
     naive = sp.integrate(sp.simplify(integrand.xreplace(to)), q1)
-    assert not calculus.is_zero(sp.diff(naive, q1) - integrand.xreplace(to))
+    at = {to[x.symbol]: x.value for x in s.parameters.values() if x.symbol in to}
+    assert complex(naive.subs(at).subs(q1, 0.1)).imag != 0
+    assert calculus.abstracted_zero(sp.diff(naive, q1) - integrand.xreplace(to)) is True
     F = calculus.integral(integrand, q1, s, "the test integrand")
     assert not F.has(sp.Integral)
     vals = {qty.symbol: qty.value for qty in s.parameters.values()}
+    assert all(complex(F.subs(vals).subs(q1, x)).imag == 0 for x in (-1.1, 0.0, 0.5, 1.1))
     f, g = (sp.lambdify(q1, e.subs(vals), "math") for e in (F, integrand))
     h = 1e-6
     for x in np.random.default_rng(3).uniform(-1.2, 1.2, 50):
@@ -270,3 +276,39 @@ def test_a_simplification_is_done_once_per_process(monkeypatch):
     data["parameters"]["l"].pop("rule")            # another positivity: simplified again
     assert calculus.simplified(expr, system.from_dict(data, "<third>")) == \
         7 * q1 + sp.sqrt(l ** 2) and len(calls) == 2
+
+
+def test_the_zero_test_abstracts_logs_half_angles_and_exponentials():
+    """Identities the exact trigonometric test cannot read (logs, tan(q/2), exp(rho) beside
+    exp(2 rho)) decided by ``calculus.abstracted_zero`` without ``simplify``: the derivative
+    of the PFL cart-pole's characteristic term log(r + tan(q/2)) and a product in which a
+    log multiplies an identity in the half angle; a nonzero expression is not decided
+    (None), and ``is_zero`` then simplifies it and finds it nonzero."""
+    q, rho, L = sp.symbols("q rho L", real=True)
+    r = sp.exp(rho)
+    t = sp.tan(q / 2)
+    derivative = sp.diff(sp.log(r + t), q) - (1 + t ** 2) / (2 * (r + t))
+    assert calculus.trig_polynomial_zero(derivative) is None
+    assert calculus.abstracted_zero(derivative) is True
+    half = sp.log(r ** 2 - t) * (sp.cos(q) - (1 - t ** 2) / (1 + t ** 2)) * sp.exp(2 * rho) \
+        + sp.sqrt(L) * (sp.exp(2 * rho) - r ** 2)
+    assert calculus.abstracted_zero(half) is True and calculus.is_zero(half)
+    nonzero = sp.log(r + t) * (sp.cos(q) - (1 - t ** 2) / (1 + t))
+    assert calculus.abstracted_zero(nonzero) is None and not calculus.is_zero(nonzero)
+    assert calculus.abstracted_zero(sp.sin(q * rho)) is None      # not a rational angle
+
+
+def test_an_expression_large_only_once_expanded_says_so():
+    """(1 + q1 + q2 + p1 + p2)^8 has 5 operations and 2650 once expanded (sympy's
+    count_ops): printed as derived, and the note gives both sizes (it gave the 5 alone, as
+    if 5 were above the limit of 400)."""
+    q1, q2, p1, p2 = sp.symbols("q1 q2 p1 p2", real=True)
+    expr = (1 + q1 + q2 + p1 + p2) ** 8
+    untidied = []
+    assert design_report._tidy(expr, {q1, q2, p1, p2}, untidied) == expr
+    size, expanded = untidied[0]
+    assert size == sp.count_ops(expr) < design_report.TIDY_LIMIT < expanded
+    assert expanded == sp.count_ops(sp.expand(expr))
+    note = design_report._untidied_note(untidied)
+    assert note == (f" (printed as derived: {size} operations, {expanded} once expanded, "
+                    f"above the report's tidy limit of {design_report.TIDY_LIMIT})")

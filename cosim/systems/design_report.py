@@ -15,26 +15,34 @@ TIDY_LIMIT = 400
 
 def _tidy(expr, state, untidied=None):
     """``expr`` collected in the state and its functions, each coefficient factored; printed
-    as derived when it or its expanded form exceeds :data:`TIDY_LIMIT` operations (then its
-    size is appended to ``untidied``)."""
+    as derived when it or its expanded form exceeds :data:`TIDY_LIMIT` operations (then
+    ``(its size, its expanded size or None)`` is appended to ``untidied``)."""
     if isinstance(expr, sp.MatrixBase):
         return expr.applyfunc(lambda e: _tidy(e, state, untidied))
     expr = sp.sympify(expr)
     size = sp.count_ops(expr)
     if size > TIDY_LIMIT:
-        return _keep(expr, size, untidied)
+        return _keep(expr, (size, None), untidied)
     expanded = sp.expand(expr)
-    if sp.count_ops(expanded) > TIDY_LIMIT:
-        return _keep(expr, size, untidied)
+    expanded_size = sp.count_ops(expanded)
+    if expanded_size > TIDY_LIMIT:
+        return _keep(expr, (size, expanded_size), untidied)
     atoms = sorted({a for a in expanded.atoms(sp.Function) if a.free_symbols & state}, key=str)
     return sp.collect(expanded, atoms + sorted(state & expanded.free_symbols, key=str),
                       sp.factor)
 
 
-def _keep(expr, size, untidied):
+def _keep(expr, sizes, untidied):
     if untidied is not None:
-        untidied.append(size)
+        untidied.append(sizes)
     return expr
+
+
+def _untidied_note(untidied):
+    """The note on an expression printed as derived: the size that exceeded the limit."""
+    size, expanded = max(untidied, key=lambda sizes: sizes[1] or sizes[0])
+    what = f"{size} operations" + (f", {expanded} once expanded" if expanded else "")
+    return f" (printed as derived: {what}, above the report's tidy limit of {TIDY_LIMIT})"
 
 
 def _fmt(expr, latex):
@@ -172,8 +180,7 @@ def _printers(d, latex, named, values):
         untidied = []
         expr = expr.xreplace(named) if named else expr
         text = _fmt(_tidy(expr, state, untidied), latex)
-        return text + (f" (printed as derived: {max(untidied)} operations, above the "
-                       f"report's tidy limit of {TIDY_LIMIT})" if untidied else "")
+        return text + (_untidied_note(untidied) if untidied else "")
 
     def n(expr):
         return f(_numeric(expr.xreplace(named) if named else expr, values))
