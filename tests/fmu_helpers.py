@@ -49,6 +49,23 @@ class Fmi3AsFmi2:
         return self._fmu.deserializeFMUState(blob)
 
 
+def step_pair(plant, pv, ctrl, cv, signals, k, t0, h=1e-3):
+    """``k`` Gauss-Seidel steps of ``h`` [s] from ``t0`` of a plant and controller opened with
+    :func:`open_fmu` (``pv``, ``cv`` their value references), wired by ``signals`` (the
+    plant's outputs the controller reads, by the same names) and ``u``; returns per step the
+    signals after it and the controller's ``(u, theta_hat)`` before it."""
+    rows = []
+    for i in range(k):
+        t = t0 + i * h
+        ctrl.setReal([cv[n] for n in signals], plant.getReal([pv[n] for n in signals]))
+        u = ctrl.getReal([cv["u"], cv["theta_hat"]])
+        plant.setReal([pv["u"]], [u[0]])
+        plant.doStep(t, h)
+        ctrl.doStep(t, h)
+        rows.append(tuple(plant.getReal([pv[n] for n in signals])) + tuple(u))
+    return rows
+
+
 def open_fmu(path, name="probe", parameters=None, initialize=True):
     """``(fmu, vr)``: an instantiated FMU with ``parameters`` applied by name (fmpy's
     apply_start_values) and, if ``initialize``, initialisation done. ``vr`` maps names to

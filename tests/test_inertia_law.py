@@ -14,7 +14,7 @@ from cosim.core.master import CoSimulation, MasterError
 from cosim.running.runner import simulate
 from cosim.studies import inertia
 from fmu_src.adaptive_law import InertiaEstimatingLaw
-from tests.fmu_helpers import open_fmu
+from tests.fmu_helpers import open_fmu, step_pair
 
 P, C = inertia.modules()
 CV = {name: value for name, value, *_ in C.PARAMETERS}
@@ -139,16 +139,7 @@ def test_state_rollback_reproduces_an_estimating_run(fmus, native_fmus, which):
     meas = ("theta1", "theta2", "dtheta1", "dtheta2")
 
     def run(k, t0):
-        rows = []
-        for i in range(k):
-            t = t0 + i * 1e-3
-            ctrl.setReal([cv[n] for n in meas], plant.getReal([pv[n] for n in meas]))
-            u = ctrl.getReal([cv["u"], cv["theta_hat"]])
-            plant.setReal([pv["u"]], [u[0]])
-            plant.doStep(t, 1e-3)
-            ctrl.doStep(t, 1e-3)
-            rows.append(tuple(plant.getReal([pv[n] for n in meas])) + tuple(u))
-        return rows
+        return step_pair(plant, pv, ctrl, cv, meas, k, t0)
 
     try:
         run(60, 0.0)

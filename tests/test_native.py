@@ -20,7 +20,7 @@ from cosim import scenarios
 from cosim.core.loading import release
 from cosim.core.master import CoSimulation, MasterError
 from cosim.running.runner import simulate
-from tests.fmu_helpers import open_fmu
+from tests.fmu_helpers import open_fmu, step_pair
 
 SIGNALS = ("q1", "q2", "p1", "p2", "u", "theta_hat", "Hd", "yd")
 THESIS = [n for n in scenarios.available() if scenarios.load(n).system == "iwip"]
@@ -351,16 +351,7 @@ def test_state_rollback_and_serialization_reproduce_a_run_bit_for_bit(native_pai
     x = ("q1", "q2", "p1", "p2")
 
     def run(k, t0):
-        rows = []
-        for i in range(k):
-            t = t0 + i * 1e-3
-            ctrl.setReal([cv[n] for n in x], plant.getReal([pv[n] for n in x]))
-            u = ctrl.getReal([cv["u"], cv["theta_hat"]])
-            plant.setReal([pv["u"]], [u[0]])
-            plant.doStep(t, 1e-3)
-            ctrl.doStep(t, 1e-3)
-            rows.append(tuple(plant.getReal([pv[n] for n in x])) + tuple(u))
-        return rows
+        return step_pair(plant, pv, ctrl, cv, x, k, t0)
 
     try:
         run(100, 0.0)
