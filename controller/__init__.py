@@ -1,7 +1,8 @@
 """The IDA-PBC designer: a system description in, a design and its generated runtime out.
 
 - :mod:`~controller.system`: read a description (TOML) into a ``SystemDescription``
-  (``load``, exported here);
+  (:mod:`~controller.description`; ``load``, exported here), with
+  :mod:`~controller.reader` and :mod:`~controller.sections`;
 - :mod:`~controller.symbolic`: derive the design with sympy, a ``SymbolicDesign``
   (:mod:`~controller.symbolic_design`), and check its conditions (``design``, exported
   here); its parts :mod:`~controller.constant`, :mod:`~controller.varying`,

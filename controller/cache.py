@@ -23,8 +23,9 @@ from pathlib import Path
 _CONTROLLER = Path(__file__).resolve().parent
 #: The designer's own source: what a design depends on (the code generator does not).
 _DESIGNER = [_CONTROLLER / f"{name}.py" for name in (
-    "cache", "calculus", "constant", "errors", "estimation", "family", "numerical", "series",
-    "symbolic", "symbolic_design", "system", "values", "varying")] + [
+    "cache", "calculus", "constant", "description", "errors", "estimation", "family",
+    "numerical", "reader", "sections", "series", "symbolic", "symbolic_design", "system",
+    "values", "varying")] + [
     _CONTROLLER.parent / "plant_model" / "hamiltonian.py"]
 _MAGIC = b"idapbc-design-1\n"
 

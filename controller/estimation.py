@@ -11,7 +11,7 @@ from . import cache
 from .calculus import grad, is_zero
 from .errors import DesignFailure
 from .symbolic import design
-from .system import Quantity
+from .description import Quantity
 from .values import parameter_values
 
 #: Names of the estimated inertia entries of an n = 2 system, in the estimate's order.

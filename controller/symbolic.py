@@ -76,7 +76,7 @@ def _completed(d):
         d.numerical["Vd"] = "Chebyshev series (integrals along the characteristics)"
     if numerical.has_series(residual):
         numerically_zero(residual, d.system, d.numerical, "potential matching residual",
-                          "the potential matching equation (2.22b) with the derived Vd")
+                         "the potential matching equation (2.22b) with the derived Vd")
     elif residual != 0 and not vanishes(residual, d.system):
         raise DesignFailure(f"{path}: the derived Vd does not solve (2.22b): residual {residual}")
     _plant(d)

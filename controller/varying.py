@@ -131,8 +131,8 @@ def _kinetic_matching(c):
     A, ode = c.kinetic_ode(s.Md)
     if numerical.has_series(ode):
         numerically_zero(ode, s, notes, "kinetic ODE residual",
-                          "the kinetic matching equation (2.22a) G_perp A G_perp^T = 0 with "
-                          "the numerical Md")
+                         "the kinetic matching equation (2.22a) G_perp A G_perp^T = 0 with "
+                         "the numerical Md")
         ode = sp.Integer(0)
     if ode != 0 and vanishes(ode, s):
         return None
@@ -151,8 +151,8 @@ def _kinetic_matching(c):
     kinetic = kinetic_residual_of(s, c.Minv, Mdinv, c.G_perp, J2)
     if numerical.has_series(kinetic):
         numerically_zero(kinetic, s, notes, "kinetic matching residual",
-                          "the kinetic matching equation (2.22a) with J2 = j S and the "
-                          "numerical Md")
+                         "the kinetic matching equation (2.22a) with J2 = j S and the "
+                         "numerical Md")
     elif kinetic != 0 and not vanishes(kinetic, s):
         raise DesignFailure(f"{path}: the kinetic matching equation (2.22a) does not vanish "
                             f"with J2 = j S, j = {j}: residual {kinetic}")
@@ -173,7 +173,7 @@ def _potential_matching(c, s):
     src = simp((c.G_perp * grad(s.V, s.q))[0])
     zsym = s.z[0]
     shift = integral(lam[1 - r] / lam[r], qr, s, "the characteristic (z = q_s - integral "
-                      "lambda_s / lambda_r dq_r)")
+                     "lambda_s / lambda_r dq_r)")
     z_of_q = qs - shift
     by_r, by_s = simp(src / lam[r]), (simp(src / lam[1 - r])
                                       if not is_zero(lam[1 - r]) else None)
@@ -184,6 +184,6 @@ def _potential_matching(c, s):
     else:
         along = simp(by_r.subs(qs, zsym + shift))
         F = integral(along, qr, s, "the potential matching equation (2.22b) along its "
-                      "characteristics", zsym).subs(zsym, z_of_q)
+                     "characteristics", zsym).subs(zsym, z_of_q)
     Vd = F + s.Phi.subs(zsym, z_of_q)
     return lam, z_of_q, (simp(Vd) if Vd.count_ops() < 200 else Vd)
