@@ -1,7 +1,7 @@
 """Mutation-testing helpers around mutmut 3 (docs/testing.md): a random sample of mutant
 names, and the score per module from mutmut's own result files.
 
-    python -m tests.mutation sample 150 controller.runtime=200 controller.symbolic > names.txt
+    python -m tests.mutation sample 150 runtime=200 designer loader > names.txt
     xargs -d '\\n' -a names.txt mutmut run
     python -m tests.mutation score [--names names.txt] [module ...]
 
@@ -35,17 +35,39 @@ def results(root=MUTANTS):
     return out
 
 
+#: The sampled parts of docs/testing.md (part 3) by name: the modules each is made of.
+GROUPS = {
+    "designer": ("controller.symbolic", "controller.constant", "controller.varying",
+                 "controller.symbolic_design", "controller.calculus", "controller.values",
+                 "controller.estimation"),
+    "loader": ("controller.system", "controller.description", "controller.reader",
+               "controller.sections"),
+    "runtime": ("controller.runtime",),
+}
+
+
+def members(group, found):
+    """The modules of ``found`` that a group names: one of :data:`GROUPS`, or ``a+b`` (each
+    a module, or a package and the modules in it, its ``__init__`` included)."""
+    out = []
+    for name in GROUPS.get(group, group.split("+")):
+        out += [m for m in found if (m == name or m.startswith(name + ".")) and m not in out]
+    return out
+
+
 def sample(modules, n, seed=15, root=MUTANTS):
-    """``n`` mutant names of each module (all of them if it has fewer; ``module=N`` takes N
-    of that one), drawn in the order given from one generator seeded with ``seed``."""
+    """``n`` mutant names of each group of modules (:func:`members`; all of its mutants if
+    it has fewer; ``group=N`` takes N of that one), drawn in the order given from one
+    generator seeded with ``seed``."""
     found = results(root)
     rng = random.Random(seed)
     names = []
     for spec in modules:
-        module, _, size = spec.partition("=")
-        if module not in found:
-            raise SystemExit(f"no mutants of {module} under {root}/: run mutmut run first")
-        pool = sorted(found[module])
+        group, _, size = spec.partition("=")
+        chosen = members(group, found)
+        if not chosen:
+            raise SystemExit(f"no mutants of {group} under {root}/: run mutmut run first")
+        pool = sorted(name for m in chosen for name in found[m])
         names += rng.sample(pool, min(int(size) if size else n, len(pool)))
     return names
 

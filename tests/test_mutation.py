@@ -1,6 +1,7 @@
 """tests/mutation.py, the mutation-testing helpers: the score from mutmut's result files,
 the seeded sample and the Wilson interval."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,6 +47,26 @@ def test_sample_is_seeded_and_takes_at_most_all(mutants):
         mutation.sample(["cosim.core.master"], 5, root=mutants)
 
 
+def test_a_group_samples_the_union_of_its_modules(mutants):
+    """A package names its modules (controller.runtime: __init__'s 3 and plant's 4
+    mutants); ``a+b`` joins modules; the draw is from the union."""
+    (mutants / "controller" / "runtime").mkdir()
+    for module, k in (("__init__", 3), ("plant", 4)):
+        (mutants / "controller" / "runtime" / f"{module}.py.meta").write_text(json.dumps(
+            {"exit_code_by_key": {f"controller.runtime.{module}.x_f__mutmut_{i}": 1
+                                  for i in range(k)}}))
+    package = mutation.sample(["controller.runtime"], 50, root=mutants)
+    assert sorted(package) == sorted([f"controller.runtime.__init__.x_f__mutmut_{i}"
+                                      for i in range(3)]
+                                     + [f"controller.runtime.plant.x_f__mutmut_{i}"
+                                        for i in range(4)])
+    both = mutation.sample(["controller.system+plant_model=13"], 50, root=mutants)
+    assert len(both) == 13 and "plant_model.x_f__mutmut_1" in both
+    assert mutation.members("controller.run", mutation.results(mutants)) == []
+    assert mutation.members("runtime", mutation.results(mutants)) == [
+        "controller.runtime.__init__", "controller.runtime.plant"]
+
+
 def test_wilson_interval():
     """Against the textbook values: 8 of 10 gives 0.490-0.943, 0 of 0 the whole range; it
     contains the proportion and narrows as n grows."""
@@ -53,3 +74,14 @@ def test_wilson_interval():
     assert mutation.wilson(0, 0) == (0.0, 1.0)
     lo, hi = mutation.wilson(180, 200)
     assert lo < 0.9 < hi and hi - lo < 0.9433 - 0.4902
+
+
+def test_every_module_of_a_group_exists():
+    """The sampled parts name the designer's, the loader's and the runtime writer's modules
+    as they are in the tree (a module that moves must move here too)."""
+    root = Path(__file__).resolve().parents[1]
+    for group, modules in mutation.GROUPS.items():
+        for module in modules:
+            path = root.joinpath(*module.split("."))
+            assert path.with_suffix(".py").is_file() or (path / "__init__.py").is_file(), \
+                (group, module)
