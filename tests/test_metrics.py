@@ -1,11 +1,12 @@
 """cosim.core.metrics on signals with known answers, and the units of its report rows
-(cosim.core.units)."""
+(fmu_src.fmu_units' products of the signals' units)."""
 import math
 
 import numpy as np
 import pytest
 
-from cosim.core import metrics, units
+from cosim.core import metrics
+from fmu_src.fmu_units import unit_factors, unit_product, unit_text
 
 T = np.linspace(0.0, 10.0, 10001)                       # 1 ms samples
 FALLEN = metrics.FALLEN_ANGLE
@@ -241,30 +242,22 @@ def test_per_coordinate_and_whole_state_settling():
     ("N.m", {"N": 1, "m": 1}), ("kg.m2/s", {"kg": 1, "m": 2, "s": -1}),
     ("m/s2", {"m": 1, "s": -2}), ("1", {}), ("1/(kg.m2)", {"kg": -1, "m": -2}),
     ("N.s/m", {"N": 1, "s": 1, "m": -1}), ("rad/s", {"rad": 1, "s": -1})])
-def test_units_are_read_into_exponents_and_written_back(unit, powers):
-    """The FMUs' unit texts (contract.UNIT_RULES' examples) read into the exponents written
-    by hand here, and written back as the same text."""
-    assert units.factors(unit) == powers
-    assert units.written(powers) == unit
+def test_units_are_read_as_written_and_written_back(unit, powers):
+    """The FMUs' unit texts (contract.UNIT_RULES' examples) read into the exponents of their
+    units as written here by hand, and written back as the same text."""
+    assert unit_factors(unit) == powers
+    assert unit_text(powers) == unit
 
 
-@pytest.mark.parametrize("expression, signals, want", [
-    ("[u]2.s", {"u": "N.m"}, "N2.m2.s"),        # the IWIP's torque
-    ("[u]2.s", {"u": "N"}, "N2.s"),             # a cart's force
-    ("[u]2.s", {"u": "m/s2"}, "m2/s3"),         # an acceleration: (m/s2)^2 s
-    ("[u]2.s", {"u": "1"}, "s"),
-    ("[q1].s", {"q1": "m"}, "m.s"), ("[q2]", {"q2": "rad"}, "rad"),
-    ("[p1]/s", {"p1": "kg.m/s"}, "kg.m/s2")])
-def test_a_unit_expression_takes_the_signals_units(expression, signals, want):
-    """Each product worked out by hand from the signals' units."""
-    assert units.resolve(expression, signals) == want
-
-
-def test_an_unknown_signal_or_an_unreadable_unit_is_named():
-    with pytest.raises(units.UnitError, match="signal 'q3'"):
-        units.resolve("[q3].s", {"q1": "rad"})
-    with pytest.raises(units.UnitError, match="more than one '/'"):
-        units.factors("m/s/s")
+@pytest.mark.parametrize("pairs, want", [
+    ((("N.m", 2), ("s", 1)), "N2.m2.s"),        # the IWIP's torque
+    ((("N", 2), ("s", 1)), "N2.s"),             # a cart's force
+    ((("m/s2", 2), ("s", 1)), "m2/s3"),         # an acceleration: (m/s2)^2 s
+    ((("1", 2), ("s", 1)), "s"),
+    ((("m", 1), ("s", 1)), "m.s"), ((("kg.m/s", 1), ("s", -1)), "kg.m/s2")])
+def test_a_product_of_units(pairs, want):
+    """Each product worked out by hand."""
+    assert unit_product(*pairs) == want
 
 
 def test_report_rows_carry_the_units_of_the_loops_signals():

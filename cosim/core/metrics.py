@@ -5,8 +5,8 @@ import re
 
 import numpy as np
 
-from cosim.core import units as units_mod
 from fmu_src.contract import NAME_THETA_HAT, NAME_U
+from fmu_src.fmu_units import unit_product
 
 FALLEN_ANGLE = math.pi / 2
 BAND = 0.02           # settling band, fraction of |q1(0)|
@@ -21,16 +21,16 @@ ZERO_START = 0.05
 class Metric:
     """A metric of a run: its key, unit and meaning, and how the two tables show it.
 
-    ``unit`` is a unit expression (:mod:`cosim.core.units`): a unit, or one made of the
-    recorded signals' units, ``[u]2.s`` for the integral of ``u^2``, so that a metric of a
-    cart's position is in m and of a force in N, as the FMUs declare them.
+    ``unit`` is a unit, or a product made of the recorded signals' units: a tuple of
+    ``(signal, power)`` pairs and units, ``(("u", 2), "s")`` for the integral of ``u^2``, so
+    that a metric of a cart's position is in m and of a force in N, as the FMUs declare them.
     ``label``/``fmt``: its row in the reproduction report (none if ``label`` is empty);
     ``heading``/``width``: its column in :func:`table` (none if ``heading`` is empty).
     """
 
     name: str
     doc: str
-    unit: str = ""
+    unit: object = ""
     text: bool = False          # a text, not a number
     label: str = ""
     fmt: str = "{:.3g}"
@@ -40,10 +40,17 @@ class Metric:
     def unit_in(self, signals):
         """The metric's unit with the signals' units ``{signal: unit}`` (as the FMUs declare
         them); "" if it has none or a signal it is made of has none."""
-        try:
-            return units_mod.resolve(self.unit, signals) if self.unit else ""
-        except units_mod.UnitError:
-            return ""
+        if isinstance(self.unit, str):
+            return self.unit
+        pairs = []
+        for part in self.unit:
+            if isinstance(part, str):
+                pairs.append((part, 1))
+            elif signals.get(part[0]):
+                pairs.append((signals[part[0]], part[1]))
+            else:
+                return ""
+        return unit_product(*pairs)
 
     def row(self, signals):
         """The report's row label, with the unit in ``signals``: ``settling time [s]``,
@@ -68,16 +75,16 @@ METRICS = (
            label="q2 settling time"),
     Metric("overshoot_q2", "largest excursion of q2 past its target, of |q2(0) - q2*|; None if "
            "q2 starts there", "%"),
-    Metric("peak_u", "max |u|", f"[{NAME_U}]", label="peak abs(u)", heading="peak|u|", width=8),
-    Metric("int_u2", "integral of u^2", f"[{NAME_U}]2.s", label="integral u^2", heading="int u^2"),
-    Metric("iae_q1", "integral of |q1|", "[q1].s", label="IAE q1", heading="IAE q1", width=8),
+    Metric("peak_u", "max |u|", ((NAME_U, 1),), label="peak abs(u)", heading="peak|u|", width=8),
+    Metric("int_u2", "integral of u^2", ((NAME_U, 2), "s"), label="integral u^2", heading="int u^2"),
+    Metric("iae_q1", "integral of |q1|", (("q1", 1), "s"), label="IAE q1", heading="IAE q1", width=8),
     Metric("final_theta_hat", "theta_hat at the end", label="final theta_hat", fmt="{:.4g}",
            heading="theta^", width=10),
     Metric("theta_error", "final theta_hat minus the true theta; None if unknown",
            label="theta_hat - theta", heading="err", width=10),
-    Metric("ultimate_bound_q1", "max |q1| over the last 10 % of the run", "[q1]",
+    Metric("ultimate_bound_q1", "max |q1| over the last 10 % of the run", (("q1", 1),),
            label="max abs(q1), last 10 %", heading="bound q1"),
-    Metric("final_q2", "q2 at the end", "[q2]", label="final q2", fmt="{:.4g}",
+    Metric("final_q2", "q2 at the end", (("q2", 1),), label="final q2", fmt="{:.4g}",
            heading="q2(T)"),
     Metric("fallen_at", "first time |q1| > pi/2 after the run has been within pi/2 (a swing-up "
            "has not fallen when it arrives and stays; the start if it never arrives); None if "
@@ -87,7 +94,7 @@ METRICS = (
     Metric("duration", "simulated time", "s"),
     Metric("samples", "number of recorded samples"),
     Metric("theta_true", "the true value of the estimated parameter; None if unknown"),
-    Metric("max_abs_q1", "max |q1| over the run", "[q1]"),
+    Metric("max_abs_q1", "max |q1| over the run", (("q1", 1),)),
     Metric("tail_growth", "max |q1| over the last 10 % of the run divided by its max over "
            "50-60 %: above 1 the swing grows; None if that max is 0"),
     Metric("coordinates", "per coordinate q_i: ``{band, settling_time, overshoot, final, "
