@@ -114,6 +114,8 @@ class SystemDescription:
     fmu_names: dict = field(default_factory=dict)   # {"plant": ..., "controller": ...}
     measured: tuple = ()             # Measured, empty or one per coordinate
     units: tuple = ()                # unit of each coordinate (COORDINATE_UNITS), "rad" if empty
+    momentum_units: tuple = ()       # unit of each momentum, COORDINATE_UNITS' if empty
+    input_units: tuple = ()          # unit of each input, the generalised force's if empty
     target: Target = None            # [design.target], or None
     kinetic: Kinetic = None          # [design.kinetic], or None
     integrals: str = "closed form"   # [design] integrals: "closed form" first, or "numerical"
@@ -123,6 +125,9 @@ class SystemDescription:
         return len(self.q)
 
     def unit(self, i):
-        """``(q unit, velocity unit, momentum unit)`` of coordinate ``i`` (from 0)."""
+        """``(q unit, velocity unit, momentum unit)`` of coordinate ``i`` (from 0): the
+        momentum's as declared (``[coordinates] momentum_units``), else that of ``p = M
+        qdot`` with M in kg or kg.m2 (:data:`COORDINATE_UNITS`)."""
         q_unit = self.units[i] if self.units else "rad"
-        return (q_unit,) + COORDINATE_UNITS[q_unit]
+        velocity, momentum = COORDINATE_UNITS[q_unit]
+        return (q_unit, velocity, self.momentum_units[i] if self.momentum_units else momentum)

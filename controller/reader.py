@@ -35,7 +35,7 @@ _PARSER_GLOBALS = ({"Integer": sp.Integer, "Float": sp.Float, "Rational": sp.Rat
 #: The top-level keys of a description, and the keys of each of its tables.
 TOP = {"name", "title", "source", "coordinates", "parameters", "derived", "model", "design",
        "uncertainty", "fmus", "measured"}
-KEYS = {"model": {"M", "V", "G", "R", "inputs", "disturbance", "dV", "rate"},
+KEYS = {"model": {"M", "V", "G", "R", "inputs", "input_units", "disturbance", "dV", "rate"},
         "design": {"Md", "Phi", "Kv", "gains", "derived", "region", "target", "kinetic",
                    "integrals"},
         "target": {"poles", "free"},
@@ -154,6 +154,21 @@ class Reader:
             out[name] = Quantity(name, self.symbol(name, f"[{where}]"), float(value), unit,
                                  str(spec.get("description", "")), rule)
         return out
+
+    def units(self, values, count, where):
+        """``values`` as ``count`` units the FMUs can declare (:func:`base_units`), or ()
+        when not given."""
+        if values is None:
+            return ()
+        if not (isinstance(values, list) and len(values) == count
+                and all(isinstance(x, str) for x in values)):
+            self.fail(f"{where} must be {count} units, one per entry")
+        for value in values:
+            try:
+                base_units(value)
+            except ValueError as err:
+                self.fail(f"{where}: {err}")
+        return tuple(values)
 
     def derived(self, table, where):
         out = {}

@@ -16,7 +16,7 @@ from .reader import KEYS
 
 def coordinates(r, data):
     """The fields of ``[coordinates]``: q, p, their texts, the equilibrium, the initial
-    state and the units."""
+    state, the units and, where given, the momenta's units."""
     coords = r.table(data, "coordinates")
     qn, pn = coords.get("q"), coords.get("p")
     if not (isinstance(qn, list) and qn):
@@ -24,7 +24,8 @@ def coordinates(r, data):
     pn = pn or [f"p{i + 1}" for i in range(len(qn))]
     if len(pn) != len(qn):
         r.fail("[coordinates] p must have as many names as q")
-    r.keys(coords, {"q", "p", "equilibrium", "initial", "units", *qn}, "[coordinates]")
+    r.keys(coords, {"q", "p", "equilibrium", "initial", "units", "momentum_units", *qn},
+           "[coordinates]")
     q = tuple(r.symbol(x, "[coordinates] q") for x in qn)
     p = tuple(r.symbol(x, "[coordinates] p") for x in pn)
     for x in list(qn) + list(pn):                  # the FMUs' own names for the coordinates
@@ -51,7 +52,9 @@ def coordinates(r, data):
                + ", ".join(f"{k} -> {v[1]}" for k, v in COORDINATE_UNITS.items()) + ")")
     return dict(q=q, p=p, coordinate_text={k: str(v) for k, v in coords.items() if k in qn},
                 equilibrium=tuple(float(x) for x in eq),
-                initial=tuple(float(x) for x in initial), units=tuple(units))
+                initial=tuple(float(x) for x in initial), units=tuple(units),
+                momentum_units=r.units(coords.get("momentum_units"), n,
+                                       "[coordinates] momentum_units"))
 
 
 def fmu_names(r, data):
@@ -95,8 +98,9 @@ def measured(r, table, q):
 
 
 def model(r, data, n):
-    """The fields of ``[model]`` (``n`` coordinates): M, G (n x (n - 1)), R, the inputs,
-    the time symbol t, the disturbance, V, dV and the rate."""
+    """The fields of ``[model]`` (``n`` coordinates): M, G (n x (n - 1)), R, the inputs
+    (and, where given, their units), the time symbol t, the disturbance, V, dV and the
+    rate."""
     model = r.table(data, "model")
     r.keys(model, KEYS["model"], "[model]")
     for key in ("M", "V", "G"):
@@ -127,7 +131,8 @@ def model(r, data, n):
                 for i in range(n) for j in range(i, n)}
     rate = r.expr(model["rate"], "[model] rate", dM_names) if "rate" in model else None
     return dict(M=M, V=V, G=G, R=R, inputs=inputs, t=t, disturbance=disturbance, dV=dV,
-                rate=rate)
+                rate=rate, input_units=r.units(model.get("input_units"), m,
+                                               "[model] input_units"))
 
 
 def design(r, data, n, m, q, model):

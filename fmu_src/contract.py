@@ -28,9 +28,11 @@ UNIT_RULES = {
     "description": "the description's unit of the quantity",
     "coordinate": "the unit of the coordinate (rad or m)",
     "state": "the unit of the state variable (a coordinate's or a momentum's)",
-    "momentum": "the unit of the momentum (kg.m2/s on an angle, kg.m/s on a length)",
+    "momentum": "the unit of the momentum (kg.m2/s on an angle, kg.m/s on a length, unless "
+                "the description declares it: [coordinates] momentum_units)",
     "velocity": "the unit of the velocity (rad/s or m/s)",
-    "input": "the unit of the plant's input (N.m on angles, N on lengths, 1 otherwise)",
+    "input": "the unit of the plant's input (N.m on angles, N on lengths, 1 otherwise, unless "
+             "the description declares it: [model] input_units)",
     "inverse inertia": "the unit of (M^-1)_ij (1/(kg.m2), 1/(kg.m), 1/kg)",
     "inertia": "the unit of M's entries (kg.m2 on angles, kg on lengths)",
 }

@@ -179,7 +179,8 @@ def test_state_units_follow_the_coordinates(built, system):
 @pytest.mark.parametrize("system", list(SYSTEMS))
 def test_friction_and_disturbance_units_follow_their_coordinate(built, system):
     """The friction R[k, k] on coordinate k and the input disturbance's amplitude (acting where
-    G does) carry a unit per radian only on a coordinate in rad."""
+    G does) carry a unit per radian only on a coordinate in rad; the amplitude is in the
+    input's declared unit where the description declares one (the PFL cart-pole: m/s2)."""
     s = _described(system)
     plant = _units(next(p for m, p in built(system)["python2"].items() if "IDAPBC" not in m))
     for k in range(len(s.q)):
@@ -188,6 +189,8 @@ def test_friction_and_disturbance_units_follow_their_coordinate(built, system):
     # G(q1) of the partially linearised cart-pole acts on an angle and a length: unit "1"
     acted = {s.units[i] for i in range(len(s.q)) if s.G[i, 0] != 0}
     expected = FORCE[acted.pop()] if len(acted) == 1 else {"1"}
+    if s.input_units:
+        expected = {s.input_units[0]}
     for case in s.uncertainty:
         if case.kind == "input":
             assert plant[case.theta] in expected, (case.theta, s.units)

@@ -3,6 +3,8 @@ p_0, velocities, the controller's inputs), the figures label their axes with the
 description's unknown unit is refused; and the design report of a M(q) design names what the
 designer did (the kinetic ODE, not the constant-M characteristics)."""
 
+import tomllib
+
 import numpy as np
 import pytest
 from fmpy import read_model_description
@@ -67,8 +69,6 @@ def test_cart_pole_declares_the_carts_position_in_metres():
 
 @pytest.mark.parametrize("units", [["m"], ["m", "deg"], "m", [1, "rad"]])
 def test_a_coordinate_unit_outside_the_table_is_refused(units):
-    import tomllib
-
     data = tomllib.loads((SYSTEMS / "ball_and_beam.toml").read_text())
     data["coordinates"]["units"] = units
     with pytest.raises(DescriptionError, match=r"\[coordinates\] units must be 2 units"):
@@ -85,3 +85,30 @@ def test_design_report_of_ball_and_beam_names_the_kinetic_ode(capsys):
     assert "z = q2 - integral(lambda_2/lambda_1) dq1" in out
     assert "q = q0 + lambda tau" not in out        # the constant-M characteristics
     assert "lambda_1 keeps its sign there" in out
+
+
+def test_the_pfl_cart_pole_declares_velocities_and_an_acceleration(described_fmus):
+    """M = I makes its momenta velocities and its input a commanded acceleration: the
+    description says so ([coordinates] momentum_units, [model] input_units), and both FMUs
+    declare them (the defaults were kg.m2/s, kg.m/s and 1); velocities and positions keep
+    the coordinates' units."""
+    fmus = described_fmus("cart_pole_pfl")
+    plant = _units(fmus["CartPolePflPlant"])
+    ctrl = _units(fmus["CartPolePflIDAPBC"])
+    assert (plant["p1"], plant["p2"], plant["p1_0"], plant["u"]) == ("rad/s", "m/s", "rad/s",
+                                                                      "m/s2")
+    assert (plant["q2"], plant["dq2"], plant["A"]) == ("m", "m/s", "m/s2")
+    assert (ctrl["p1"], ctrl["p2"], ctrl["u"], ctrl["u_ida"]) == ("rad/s", "m/s", "m/s2",
+                                                                  "m/s2")
+
+
+@pytest.mark.parametrize("key, value, message", [
+    (("coordinates", "momentum_units"), ["rad/s"], r"momentum_units must be 2 units"),
+    (("coordinates", "momentum_units"), ["rad/s", "ft/s"], r"momentum_units: unit 'ft/s'"),
+    (("model", "input_units"), ["m/s2", "N"], r"\[model\] input_units must be 1 units"),
+    (("model", "input_units"), [2], r"\[model\] input_units must be 1 units")])
+def test_a_declared_unit_the_fmus_cannot_carry_is_refused(key, value, message):
+    data = tomllib.loads((SYSTEMS / "cart_pole_pfl.toml").read_text())
+    data[key[0]][key[1]] = value
+    with pytest.raises(DescriptionError, match=message):
+        system_mod.from_dict(data, "pfl.toml")

@@ -103,8 +103,11 @@ FORCE_UNIT = {"rad": "N.m", "m": "N"}
 
 
 def input_unit(s, j):
-    """The unit of input ``j``: that of the generalised force on the coordinates its column
-    of G acts on (N.m on angles, N on lengths), "1" where they differ."""
+    """The unit of input ``j``: as declared (``[model] input_units``), else that of the
+    generalised force on the coordinates its column of G acts on (N.m on angles, N on
+    lengths), "1" where they differ."""
+    if s.input_units:
+        return s.input_units[j]
     units = {s.unit(i)[0] for i in range(s.n) if s.G[i, j] != 0}
     return FORCE_UNIT.get(units.pop(), "1") if len(units) == 1 else "1"
 
