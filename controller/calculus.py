@@ -31,16 +31,23 @@ def grad(f, xs):
 
 
 def is_zero(expr):
-    """True when ``expr`` is identically 0: the exact test of :func:`trig_polynomial_zero`
-    where it applies, else ``simplify``."""
+    """True when ``expr`` is identically 0: :func:`decided_zero` where it decides, else
+    ``simplify``."""
     if numerical.has_series(expr):     # a numerical part: zero only to a tolerance
         return False
+    decided = decided_zero(expr)
+    if decided is not None:
+        return decided
+    return sp.simplify(sp.expand(expr)) == 0
+
+
+def decided_zero(expr):
+    """True, False, or None (not decided) without ``simplify``: the exact test of
+    :func:`trig_polynomial_zero`, else :func:`abstracted_zero` (which decides zero only)."""
     decided = trig_polynomial_zero(expr)
     if decided is not None:
         return decided
-    if abstracted_zero(expr):
-        return True
-    return sp.simplify(sp.expand(expr)) == 0
+    return abstracted_zero(expr)
 
 
 def trig_polynomial_zero(expr):

@@ -9,7 +9,7 @@ import numpy as np
 import sympy as sp
 
 from . import numerical
-from .calculus import abstracted_zero, grad, simplified, trig_polynomial_zero
+from .calculus import decided_zero, grad, simplified
 from .errors import DesignFailure
 from .values import parameter_values, positive, values_note, with_definitions
 
@@ -248,7 +248,7 @@ class SymbolicDesign:
             return residual
         to, _ = positive(s)
         written_out = with_definitions(residual, s).xreplace(to)
-        if trig_polynomial_zero(written_out) or abstracted_zero(written_out):
+        if decided_zero(written_out):
             return sp.Integer(0)
         if self.varying:                  # sqrt(L^2) = L for the parameters with rule "> 0"
             return simplified(residual, s)
@@ -265,6 +265,6 @@ def kinetic_residual_of(s, Minv, Mdinv, G_perp, J2):
         return res[0]
     to, _ = positive(s)
     written_out = with_definitions(res[0], s).xreplace(to)
-    if trig_polynomial_zero(written_out) or abstracted_zero(written_out):
+    if decided_zero(written_out):
         return sp.Integer(0)
     return simplified(res[0], s)
