@@ -147,10 +147,7 @@ class Reader:
             if not isinstance(unit, str):
                 self.fail(f"[{where}] {name}: unit {unit!r} must be a string")
             if unit:
-                try:                    # the check the FMUs' unit definitions make
-                    base_units(unit)
-                except ValueError as err:
-                    self.fail(f"[{where}] {name}: {err}")
+                self.check_unit(unit, f"[{where}] {name}")
             out[name] = Quantity(name, self.symbol(name, f"[{where}]"), float(value), unit,
                                  str(spec.get("description", "")), rule)
         return out
@@ -164,11 +161,16 @@ class Reader:
                 and all(isinstance(x, str) for x in values)):
             self.fail(f"{where} must be {count} units, one per entry")
         for value in values:
-            try:
-                base_units(value)
-            except ValueError as err:
-                self.fail(f"{where}: {err}")
+            self.check_unit(value, where)
         return tuple(values)
+
+    def check_unit(self, unit, where):
+        """Refuse ``unit``, naming ``where``, unless the FMUs can declare it (the check their
+        unit definitions make, :func:`base_units`)."""
+        try:
+            base_units(unit)
+        except ValueError as err:
+            self.fail(f"{where}: {err}")
 
     def derived(self, table, where):
         out = {}
